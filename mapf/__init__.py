@@ -1,0 +1,1 @@
+"""MAPF-DQN: multi-agent pattern formation with per-agent DQNs."""

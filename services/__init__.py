@@ -1,0 +1,1 @@
+"""Thin zenoh service shells around mapf."""
