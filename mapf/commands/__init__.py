@@ -1,0 +1,1 @@
+"""The shells behind each `mapf` sub-command (argument parsing, files, clocks, progress)."""

@@ -1,0 +1,97 @@
+"""`mapf eval`: drive any number of bodies zero-shot on any pattern; report completion and success."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from mapf.commands.evaluation import (
+    PatternSpec,
+    default_goals_range,
+    evaluate,
+    load_target,
+    make_policy,
+    write_plot,
+)
+from mapf.learn.evaluate import EpisodeResult
+from mapf.learn.presets import TrainConfig
+from mapf.rundir import load_settings
+
+POLICIES = ("learned", "random", "greedy", "oracle")
+
+
+def add_parser(sub: Any) -> None:
+    p = sub.add_parser("eval", help="evaluate a trained team (or a baseline policy)")
+    p.add_argument("run_dir", nargs="?", type=Path, default=None, help="a training run directory")
+    p.add_argument("--policy", choices=POLICIES, default="learned")
+    pat = p.add_mutually_exclusive_group()
+    pat.add_argument("--shape", default=None, help="x | o | house | dolphin | mandala")
+    pat.add_argument("--text", default=None, help="a text string to spell")
+    pat.add_argument("--pattern-file", type=Path, default=None, help=".npy mask or image")
+    p.add_argument("--size", type=int, default=None, help="grid side (default: training size)")
+    p.add_argument("--agents", type=int, default=None, help="bodies (default: one per goal)")
+    p.add_argument("--steps", type=int, default=None, help="episode length (default: training's)")
+    p.add_argument("--episodes", type=int, default=None)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--k", type=int, default=None, help="view radius (baselines without RUN_DIR)")
+    p.add_argument("--json", type=Path, default=None, help="write the summary here")
+    p.add_argument("--gif", type=Path, default=None, help="write the first episode as a GIF")
+    p.add_argument("--plot", type=Path, default=None, help="completion-over-time PNG")
+    p.set_defaults(func=run)
+
+
+def _resolve(args: argparse.Namespace) -> tuple[TrainConfig | None, Any, int, int, int]:
+    """Run config, θ⁻, and the size / k / steps the protocol uses."""
+    cfg = load_settings(args.run_dir) if args.run_dir else None
+    target = None
+    if args.policy == "learned":
+        if args.run_dir is None:
+            raise ValueError("--policy learned needs RUN_DIR (or choose --policy random|greedy|oracle)")
+        flat, spec, _ = load_target(args.run_dir)
+        target = (flat, spec)
+    if cfg is None and (args.size is None or args.k is None):
+        raise ValueError("without RUN_DIR give --size and --k")
+    if cfg is not None and args.k is not None and args.k != cfg.k and args.policy == "learned":
+        raise ValueError(f"--k {args.k}: the learned team sees k={cfg.k}")
+    size = args.size or (cfg.eval_size if cfg else 0)
+    k = args.k or (cfg.k if cfg else 0)
+    steps = args.steps or (cfg.max_steps if cfg else 4 * size)
+    for name, value in (("--size", size), ("--k", k), ("--steps", steps)):
+        if value <= 0:
+            raise ValueError(f"{name} must be positive, got {value}")
+    if args.agents is not None and args.agents <= 0:
+        raise ValueError(f"--agents must be positive, got {args.agents}")
+    return cfg, target, size, k, steps
+
+
+def run(args: argparse.Namespace) -> int:
+    cfg, target, size, k, steps = _resolve(args)
+    pattern = PatternSpec(shape=args.shape, text=args.text, file=args.pattern_file)
+    fixed = pattern.label != "random"
+    episodes = args.episodes or (3 if fixed else (cfg.eval_episodes if cfg else 100))
+    policy = make_policy(args.policy, args.seed, target)
+
+    def on_episode(i: int, r: EpisodeResult) -> None:
+        print(f"episode {i + 1}/{episodes}: completion {r.completion:.3f} "
+              f"({r.n_agents} agents, {r.n_goals} goals)", file=sys.stderr, flush=True)
+
+    summary, results = evaluate(
+        policy, pattern, size=size, k=k, steps=steps, episodes=episodes, seed=args.seed,
+        goals_range=default_goals_range(cfg, size), agents=args.agents, gif=args.gif,
+        on_episode=on_episode,
+    )
+    summary["policy"] = args.policy
+    plot = args.plot or (args.json.with_suffix(".png") if args.json else None)
+    if plot is not None:
+        write_plot({args.policy: results}, steps, plot, f"{pattern.label} {size}x{size}")
+    print(f"{args.policy} on {pattern.label} {size}x{size}: completion {summary['completion']:.3f}, "
+          f"success {summary['success']:.2f}, steps to 85% {summary['steps_to_85']}, "
+          f"steps to 100% {summary['steps_to_100']}")
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(summary, indent=2))
+    print(json.dumps(summary))
+    return 0

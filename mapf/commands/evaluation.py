@@ -1,0 +1,134 @@
+"""Evaluation set-up shared by `mapf eval` and the end of training: patterns, policies, outputs."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from mapf.learn.ensemble import NetSpec
+from mapf.learn.evaluate import EpisodeResult, LearnedPolicy, mean_curve, run_episode, summarize
+from mapf.learn.presets import TrainConfig
+from mapf.world.baselines import Policy, make_baseline
+from mapf.world.grid import GridWorld, WorldConfig
+from mapf.world.patterns import random_pattern
+from mapf.world.render import plot_completion, render_frame, save_gif
+from mapf.world.shapes import load_pattern_file, shape_mask, text_mask
+
+HELD_OUT_SEED = 1_000_003  # evaluation patterns come from a stream training never draws from
+
+
+@dataclass(frozen=True)
+class PatternSpec:
+    """Which goals to form: a named shape, a text, a file, or held-out random patterns."""
+
+    shape: str | None = None
+    text: str | None = None
+    file: Path | None = None
+
+    @property
+    def label(self) -> str:
+        if self.shape:
+            return self.shape
+        if self.text:
+            return f"text:{self.text}"
+        if self.file:
+            return f"file:{Path(self.file).name}"
+        return "random"
+
+    def masks(
+        self, size: int, episodes: int, seed: int, goals_range: tuple[int, int]
+    ) -> Iterator[np.ndarray]:
+        fixed: np.ndarray | None = None
+        if self.shape:
+            fixed = shape_mask(self.shape, size, size)
+        elif self.text:
+            fixed = text_mask(self.text, size, size)
+        elif self.file:
+            fixed = load_pattern_file(self.file, size, size)
+        rng = np.random.default_rng(HELD_OUT_SEED + seed)
+        for _ in range(episodes):
+            yield fixed if fixed is not None else random_pattern(rng, size, size, goals_range[1],
+                                                                   goals_range[0])
+
+
+def load_target(run_dir: Path) -> tuple[torch.Tensor, NetSpec, dict[str, Any]]:
+    """θ⁻ and its network shape, as written by training."""
+    path = Path(run_dir) / "target.pt"
+    if not path.is_file():
+        raise FileNotFoundError(f"no trained θ⁻ in {run_dir} (missing target.pt)")
+    data = torch.load(path, map_location="cpu")
+    spec = NetSpec(int(data["spec"]["obs_dim"]), int(data["spec"]["n_actions"]),
+                   tuple(int(h) for h in data["spec"]["hidden"]))
+    return data["flat"], spec, data
+
+
+def make_policy(name: str, seed: int, target: tuple[torch.Tensor, NetSpec] | None) -> Policy:
+    if name == "learned":
+        if target is None:
+            raise ValueError("--policy learned needs a RUN_DIR with a trained θ⁻")
+        return LearnedPolicy(target[0], target[1], seed=seed)
+    return make_baseline(name, seed=seed)
+
+
+def evaluate(
+    policy: Policy,
+    pattern: PatternSpec,
+    *,
+    size: int,
+    k: int,
+    steps: int,
+    episodes: int,
+    seed: int,
+    goals_range: tuple[int, int],
+    agents: int | None = None,
+    gif: Path | None = None,
+    on_episode: Callable[[int, EpisodeResult], None] | None = None,
+) -> tuple[dict[str, Any], list[EpisodeResult]]:
+    """Run the protocol; the first episode is recorded to a GIF when asked."""
+    world = GridWorld(WorldConfig(k=k, max_steps=steps), seed=seed)
+    results: list[EpisodeResult] = []
+    for i, goals in enumerate(pattern.masks(size, episodes, seed, goals_range)):
+        if not goals.any():
+            raise ValueError(f"pattern {pattern.label} has no goal cells at size {size}")
+        record = _recorder(steps) if (gif is not None and i == 0) else None
+        result = run_episode(world, goals, policy, steps, n_agents=agents, record=record)
+        if record is not None and gif is not None:
+            save_gif([f for f in result.frames if f is not None], gif)
+            result.frames = []
+        results.append(result)
+        if on_episode:
+            on_episode(i, result)
+    summary = summarize(results)
+    summary.update({"pattern": pattern.label, "size": size, "k": k, "steps": steps, "seed": seed})
+    return summary, results
+
+
+def _recorder(steps: int) -> Callable[[GridWorld], Any]:
+    """Keep at most ~120 frames so a 500-step GIF stays small."""
+    every = max(1, steps // 120)
+
+    def record(world: GridWorld) -> Any:
+        if world.t % every and world.t != steps:
+            return None
+        return render_frame(world.goal_team, world.covered, world.positions, world.teams,
+                            world.committed, world.obstacles)
+
+    return record
+
+
+def write_plot(curves: dict[str, list[EpisodeResult]], steps: int, path: Path, title: str) -> None:
+    plot_completion({name: mean_curve(rs, steps) for name, rs in curves.items()}, path, title=title)
+
+
+def default_goals_range(cfg: TrainConfig | None, size: int) -> tuple[int, int]:
+    """Goal counts of held-out random patterns: the run's own, rescaled by area to `size`."""
+    if cfg is None:
+        hi = max(2, size * size // 24)
+        return max(1, hi // 6), hi
+    scale = (size / cfg.eval_size) ** 2
+    return max(1, round(cfg.goals_min * scale)), max(1, round(cfg.goals_max * scale))

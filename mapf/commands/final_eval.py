@@ -1,0 +1,39 @@
+"""The evaluation written at the end of a training run: held-out random patterns and `x`, vs random walk."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from mapf.commands.evaluation import PatternSpec, default_goals_range, evaluate, write_plot
+from mapf.learn.evaluate import LearnedPolicy
+from mapf.learn.presets import TrainConfig
+from mapf.learn.runner import net_spec
+from mapf.world.baselines import RandomPolicy
+
+
+def final_evaluation(run_dir: Path, target_flat: torch.Tensor, cfg: TrainConfig) -> dict[str, Any]:
+    """Learned θ⁻ and random walk on the same held-out patterns; summary, plots and a GIF."""
+    out = Path(run_dir) / "eval"
+    out.mkdir(parents=True, exist_ok=True)
+    spec = net_spec(cfg)
+    size, steps = cfg.eval_size, cfg.max_steps
+    goals = default_goals_range(cfg, size)
+    summary: dict[str, Any] = {}
+    for label, pattern, episodes in (
+        ("random", PatternSpec(), cfg.eval_episodes),
+        ("x", PatternSpec(shape="x"), 5),
+    ):
+        curves = {}
+        for name, policy in (("learned", LearnedPolicy(target_flat, spec)), ("random_walk", RandomPolicy())):
+            gif = out / f"{label}.gif" if name == "learned" else None
+            s, results = evaluate(policy, pattern, size=size, k=cfg.k, steps=steps, episodes=episodes,
+                                  seed=0, goals_range=goals, gif=gif)
+            summary[f"{label}/{name}"] = s
+            curves[name] = results
+        write_plot(curves, steps, out / f"{label}_completion.png", f"{label} {size}x{size}")
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    return {key: round(val["completion"], 4) for key, val in summary.items()}

@@ -1,0 +1,142 @@
+"""`mapf train --local`: train a team in this process with live progress, then evaluate it."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import time
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+import torch
+
+from mapf.commands.final_eval import final_evaluation
+from mapf.commands.progress import Progress
+from mapf.learn.presets import TrainConfig, get_preset
+from mapf.learn.runner import LocalRunner
+from mapf.rundir import RunDir, load_settings
+
+
+def add_parser(sub: Any) -> None:
+    p = sub.add_parser("train", help="train a team (in-process with --local)")
+    p.add_argument("--local", action="store_true", help="in-process runner (no zenoh)")
+    p.add_argument("--preset", default="small", help="tiny | small | paper (default small)")
+    p.add_argument("--minutes", type=float, default=None, help="wall-clock training budget")
+    p.add_argument("--out", type=Path, default=None, help="run directory (default runs/<preset>-<time>)")
+    p.add_argument("--device", default="cpu", help="cpu | cuda")
+    p.add_argument("--resume", type=Path, default=None, help="continue the run in this directory")
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--episodes", type=int, default=None, help="override the preset's episode count")
+    p.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE",
+        help="override any preset field, e.g. --set lr=1e-3 --set hidden=[256,256]",
+    )
+    p.add_argument("--no-eval", action="store_true", help="skip the final evaluation")
+    p.set_defaults(func=run)
+
+
+def apply_overrides(cfg: TrainConfig, pairs: list[str], **direct: Any) -> TrainConfig:
+    """Validated overrides: every KEY must be a field and VALUE must parse (JSON, else string)."""
+    updates: dict[str, Any] = {k: v for k, v in direct.items() if v is not None}
+    for pair in pairs:
+        key, sep, raw = pair.partition("=")
+        if not sep or key not in TrainConfig.model_fields:
+            raise ValueError(f"--set {pair!r}: expected KEY=VALUE with KEY one of the preset fields")
+        try:
+            updates[key] = json.loads(raw)
+        except json.JSONDecodeError:
+            updates[key] = raw
+    return TrainConfig.model_validate({**cfg.model_dump(), **updates})
+
+
+def check_device(device: str) -> None:
+    if device not in ("cpu", "cuda") and not device.startswith("cuda:"):
+        raise ValueError(f"--device {device!r}: choose cpu or cuda")
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise ValueError(f"--device {device}: CUDA is not available on this machine")
+
+
+def run(args: argparse.Namespace) -> int:
+    if not args.local:
+        raise ValueError("distributed training runs with `mapf up`; use `mapf train --local` here")
+    check_device(args.device)
+    if args.resume:
+        cfg = load_settings(args.resume)
+        out = Path(args.resume)
+    else:
+        base = get_preset(args.preset)
+        cfg = apply_overrides(base, args.set, seed=args.seed, episodes=args.episodes)
+        out = args.out or Path("runs") / f"{cfg.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    runner = LocalRunner(cfg, device=args.device)
+    if args.resume:
+        runner.load_checkpoint(out / "checkpoint")
+        print(f"resumed {out} at episode {runner.episode}, env step {runner.env_steps}")
+    run_dir = RunDir(out, cfg, extra={"device": args.device, "runner": "local"})
+    train_loop(runner, run_dir, args.minutes)
+    if not args.no_eval:
+        summary = final_evaluation(run_dir.path, runner.target_flat(), cfg)
+        print(json.dumps(summary))
+    run_dir.close()
+    return 0
+
+
+def train_loop(runner: LocalRunner, run_dir: RunDir, minutes: float | None) -> None:
+    """Episodes until the budget ends or Ctrl-C; checkpoints on schedule and at the end."""
+    cfg = runner.cfg
+    stop = {"now": False}
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        stop["now"] = True
+
+    old = signal.signal(signal.SIGINT, on_signal), signal.signal(signal.SIGTERM, on_signal)
+    deadline = time.monotonic() + minutes * 60 if minutes else None
+    start, steps0, updates0 = time.monotonic(), runner.env_steps, runner.updates
+    progress = Progress(total=cfg.episodes, start=runner.episode)
+    try:
+        while runner.episode < cfg.episodes and not stop["now"]:
+            if deadline is not None and time.monotonic() >= deadline:
+                break
+            metrics = runner.run_episode()
+            elapsed = max(time.monotonic() - start, 1e-9)
+            metrics["env_steps_per_s"] = (runner.env_steps - steps0) / elapsed
+            metrics["updates_per_s"] = (runner.updates - updates0) / elapsed
+            metrics["wall_s"] = elapsed
+            run_dir.log(metrics, runner.env_steps)
+            progress.update(metrics)
+            if runner.episode % cfg.checkpoint_every == 0:
+                save(runner, run_dir)
+    finally:
+        progress.close()
+        signal.signal(signal.SIGINT, old[0])
+        signal.signal(signal.SIGTERM, old[1])
+    # A last averaging round so evaluation uses the slots as they ended.
+    runner.team.average_target(runner.team.target_version + 1)
+    save(runner, run_dir)
+    print(f"stopped at episode {runner.episode}, {runner.env_steps} env steps; run in {run_dir.path}")
+
+
+def save(runner: LocalRunner, run_dir: RunDir) -> None:
+    runner.save_checkpoint(run_dir.checkpoint_dir)
+    save_target(run_dir.path, runner)
+
+
+def save_target(path: Path, runner: LocalRunner) -> None:
+    """θ⁻ with its network shape: everything `mapf eval` needs."""
+    tmp = path / "target.pt.tmp"
+    torch.save(
+        {
+            "flat": runner.target_flat(),
+            "spec": {
+                "obs_dim": runner.spec.obs_dim,
+                "n_actions": runner.spec.n_actions,
+                "hidden": list(runner.spec.hidden),
+            },
+            "version": runner.team.target_version,
+            "k": runner.cfg.k,
+            "env_steps": runner.env_steps,
+        },
+        tmp,
+    )
+    tmp.replace(path / "target.pt")

@@ -1,0 +1,66 @@
+"""Acting and transition assembly: ε-greedy over Q-values, and (s, a) held until (r, s′, done) arrive."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from mapf.learn.replay import TransitionBatch
+
+
+def epsilon_greedy(q_values: torch.Tensor, eps: float, rng: np.random.Generator) -> np.ndarray:
+    """Greedy actions from (N, A) Q-values, each replaced by a uniform one with probability ε."""
+    n, n_actions = q_values.shape
+    greedy = q_values.argmax(dim=1).cpu().numpy().astype(np.int64)
+    if eps <= 0.0:
+        return greedy
+    explore = rng.random(n) < eps
+    return np.where(explore, rng.integers(0, n_actions, size=n), greedy)
+
+
+def round_robin_slots(n_bodies: int, n_slots: int) -> np.ndarray:
+    """Body i is driven by slot i mod S (DESIGN §1: with more bodies than slots a slot drives several)."""
+    return np.arange(n_bodies, dtype=np.int64) % n_slots
+
+
+class PendingTransitions:
+    """Keeps s and a of the bodies that acted, so the next observation completes (s, a, r, s′, done)."""
+
+    def __init__(self) -> None:
+        self.bodies = np.zeros(0, dtype=np.int64)
+        self.spatial: np.ndarray | None = None
+        self.features: np.ndarray | None = None
+        self.actions = np.zeros(0, dtype=np.int64)
+
+    def clear(self) -> None:
+        self.__init__()  # type: ignore[misc]
+
+    def hold(
+        self, bodies: np.ndarray, spatial: np.ndarray, features: np.ndarray, actions: np.ndarray
+    ) -> None:
+        """Remember what these bodies saw and did this step."""
+        self.bodies, self.actions = bodies, actions
+        self.spatial, self.features = spatial, features
+
+    def complete(
+        self,
+        next_spatial: np.ndarray,
+        next_features: np.ndarray,
+        rewards: np.ndarray,
+        dones: np.ndarray,
+    ) -> TransitionBatch | None:
+        """Close the held transitions with arrays indexed by body (all bodies of the episode)."""
+        if self.spatial is None or self.features is None or self.bodies.size == 0:
+            return None
+        b = self.bodies
+        batch = TransitionBatch(
+            spatial=self.spatial,
+            features=self.features,
+            actions=self.actions,
+            rewards=rewards[b].astype(np.float32),
+            next_spatial=next_spatial[b],
+            next_features=next_features[b],
+            dones=dones[b].astype(bool),
+        )
+        self.clear()
+        return batch

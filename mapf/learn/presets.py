@@ -1,0 +1,76 @@
+"""Training presets: one algorithm, three scales (tiny for tests, small for 2 CPU cores, paper)."""
+
+from __future__ import annotations
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+
+class TrainConfig(BaseModel):
+    """Every knob of a MAPF-DQN training run (world, team, learning, schedule)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    name: str = "custom"
+    # World and domain randomisation: the grid side is drawn per episode from [size_min, size_max].
+    k: int = Field(4, ge=1, le=16)
+    size_min: int = Field(20, ge=4)
+    size_max: int = Field(24, ge=4)
+    goals_min: int = Field(4, ge=1)
+    goals_max: int = Field(24, ge=1)
+    max_steps: int = Field(100, ge=1)
+    eval_size: int = Field(24, ge=4)
+    # Team: slots are the agent networks; bodies are mapped onto them round-robin.
+    slots: int = Field(24, ge=1)
+    hidden: tuple[int, ...] = (128, 128)
+    # Learning (DESIGN §4: double DQN, Huber, Adam, θ⁻ = mean of the slots every τ env steps).
+    lr: float = Field(5e-4, gt=0)
+    gamma: float = Field(0.9, ge=0, lt=1)
+    batch_size: int = Field(32, ge=1)
+    replay_capacity: int = Field(200_000, ge=1)
+    min_replay: int = Field(1_000, ge=1)
+    updates_per_step: float = Field(1.0, gt=0)
+    target_every: int = Field(500, ge=1)
+    grad_clip: float | None = 10.0
+    chunk_slots: int = Field(64, ge=1)
+    # Exploration: ε decays linearly per episode over the first eps_decay_episodes.
+    eps_start: float = Field(0.5, ge=0, le=1)
+    eps_end: float = Field(0.01, ge=0, le=1)
+    eps_decay_episodes: int = Field(500, ge=1)
+    episodes: int = Field(1_000, ge=1)
+    checkpoint_every: int = Field(100, ge=1)
+    eval_episodes: int = Field(100, ge=1)
+    seed: int = 0
+
+    @model_validator(mode="after")
+    def _ranges(self) -> TrainConfig:
+        if self.size_min > self.size_max:
+            raise ValueError(f"size_min ({self.size_min}) > size_max ({self.size_max})")
+        if self.goals_min > self.goals_max:
+            raise ValueError(f"goals_min ({self.goals_min}) > goals_max ({self.goals_max})")
+        if self.goals_max > self.size_min * self.size_min // 2:
+            raise ValueError(f"goals_max ({self.goals_max}) too large for size_min {self.size_min}")
+        return self
+
+
+PRESETS: dict[str, TrainConfig] = {
+    "tiny": TrainConfig(
+        name="tiny", k=2, size_min=10, size_max=12, goals_min=3, goals_max=8, max_steps=40,
+        eval_size=12, slots=8, hidden=(64, 64), lr=1e-3, batch_size=32, replay_capacity=20_000,
+        min_replay=200, target_every=200, eps_decay_episodes=60, episodes=120,
+        checkpoint_every=50, eval_episodes=20,
+    ),
+    "small": TrainConfig(name="small"),
+    "paper": TrainConfig(
+        name="paper", k=4, size_min=150, size_max=150, goals_min=50, goals_max=700,
+        max_steps=500, eval_size=150, slots=700, hidden=(256, 256), lr=1e-4, gamma=0.9,
+        batch_size=128, replay_capacity=1_000_000, min_replay=10_000, target_every=10_000,
+        eps_decay_episodes=5_000, episodes=10_000, checkpoint_every=100, eval_episodes=10,
+    ),
+}
+
+
+def get_preset(name: str) -> TrainConfig:
+    """Look a preset up by name, with a clear error listing the choices."""
+    if name not in PRESETS:
+        raise ValueError(f"unknown preset {name!r}; choose one of {sorted(PRESETS)}")
+    return PRESETS[name]

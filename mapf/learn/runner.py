@@ -1,0 +1,181 @@
+"""The in-process runner: world, slots, replay and θ⁻ averaging wired by direct calls (no zenoh)."""
+
+from __future__ import annotations
+
+import pickle
+import shutil
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from mapf.learn.acting import PendingTransitions, round_robin_slots
+from mapf.learn.ensemble import NetSpec
+from mapf.learn.presets import TrainConfig
+from mapf.learn.replay import ReplayTable
+from mapf.learn.schedule import linear_epsilon
+from mapf.learn.team import SlotTeam
+from mapf.world.grid import N_ACTIONS, N_FEATURES, GridWorld, WorldConfig, n_channels
+from mapf.world.patterns import random_pattern
+
+
+def world_config(cfg: TrainConfig, max_steps: int | None = None) -> WorldConfig:
+    """The world a preset trains in (one team)."""
+    return WorldConfig(k=cfg.k, n_teams=1, max_steps=max_steps or cfg.max_steps)
+
+
+def net_spec(cfg: TrainConfig) -> NetSpec:
+    """Input size follows the view: both frames' channels plus the feature vector."""
+    side = 2 * cfg.k + 1
+    return NetSpec(2 * n_channels(1) * side * side + N_FEATURES, N_ACTIONS, tuple(cfg.hidden))
+
+
+def sample_training_goals(cfg: TrainConfig, rng: np.random.Generator) -> np.ndarray:
+    """Domain randomisation: a fresh grid size and random pattern every episode."""
+    size = int(rng.integers(cfg.size_min, cfg.size_max + 1))
+    return random_pattern(rng, size, size, cfg.goals_max, cfg.goals_min)
+
+
+class LocalRunner:
+    """Trains one team in this process, an episode at a time; the caller owns time and I/O cadence."""
+
+    def __init__(self, cfg: TrainConfig, device: str = "cpu") -> None:
+        self.cfg = cfg
+        self.rng = np.random.default_rng(cfg.seed)
+        torch.manual_seed(cfg.seed)
+        self.world = GridWorld(world_config(cfg), seed=cfg.seed)
+        self.spec = net_spec(cfg)
+        self.team = SlotTeam(cfg, self.spec, cfg.slots, device=device)
+        side = 2 * cfg.k + 1
+        self.replay = ReplayTable(
+            cfg.replay_capacity, (2, n_channels(1), side, side), N_FEATURES, seed=cfg.seed
+        )
+        self.episode = 0
+        self.env_steps = 0
+        self.updates = 0
+        self._update_credit = 0.0
+
+    def epsilon(self) -> float:
+        c = self.cfg
+        return linear_epsilon(self.episode, c.eps_start, c.eps_end, c.eps_decay_episodes)
+
+    def _train_after_step(self) -> dict[str, float]:
+        """Updates per env step, fractional ones carried over; none before the replay gate opens."""
+        self._update_credit += self.cfg.updates_per_step
+        stats: dict[str, float] = {}
+        if self.replay.size < self.cfg.min_replay:
+            self._update_credit = min(self._update_credit, 1.0)
+            return stats
+        while self._update_credit >= 1.0:
+            self._update_credit -= 1.0
+            stats = self.team.train(self.replay.sample(self.team.batch_transitions))
+            self.updates += 1
+        return stats
+
+    def _after_env_step(self) -> None:
+        self.env_steps += 1
+        if self.env_steps % self.cfg.target_every == 0:
+            self.team.average_target(self.env_steps // self.cfg.target_every)
+
+    def run_episode(self) -> dict[str, Any]:
+        """One training episode; returns its metrics."""
+        eps = self.epsilon()
+        obs = self.world.reset(sample_training_goals(self.cfg, self.rng))
+        n = self.world.n_agents
+        slots = round_robin_slots(n, self.team.n_slots)
+        pending = PendingTransitions()
+        actions = np.zeros(n, dtype=np.int64)
+        reward, collisions, steps = 0.0, 0, 0
+        losses: list[float] = []
+        q_means: list[float] = []
+        while True:
+            active = np.flatnonzero(~self.world.committed)
+            actions[:] = 0
+            actions[active] = self.team.act(
+                slots[active], obs.spatial[active], obs.features[active], eps, self.rng
+            )
+            pending.hold(active, obs.spatial[active], obs.features[active], actions[active])
+            result = self.world.step(actions)
+            # Covering every goal ends all futures (terminal); only the step limit bootstraps.
+            terminal = result.committed | (result.done and not result.truncated)
+            batch = pending.complete(
+                result.obs.spatial, result.obs.features, result.rewards, terminal
+            )
+            if batch is not None:
+                self.replay.insert(batch)
+            self._after_env_step()
+            stats = self._train_after_step()
+            if stats:
+                losses.append(stats.get("loss", float("nan")))
+                q_means.append(stats.get("q_mean", float("nan")))
+            reward += float(result.rewards.sum())
+            collisions += result.collisions
+            steps += 1
+            obs = result.obs
+            if result.done:
+                break
+        self.episode += 1
+        completion = self.world.completion()
+        return {
+            "episode": self.episode,
+            "env_steps": self.env_steps,
+            "updates": self.updates,
+            "epsilon": eps,
+            "size": self.world.height,
+            "agents": n,
+            "steps": steps,
+            "completion": completion,
+            "success": float(completion >= 0.85),
+            "reward_per_agent": reward / max(n, 1),
+            "collisions": collisions,
+            "loss": float(np.mean(losses)) if losses else None,
+            "q_mean": float(np.mean(q_means)) if q_means else None,
+            "replay_size": self.replay.size,
+            "target_version": self.team.target_version,
+        }
+
+    # Checkpoints: slots, θ⁻, optimizer, replay, counters and rng — enough to resume exactly.
+    def save_checkpoint(self, path: Path) -> None:
+        path = Path(path)
+        tmp = path.with_name(path.name + ".tmp")
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir(parents=True)
+        torch.save(self.team.state_dict(), tmp / "team.pt")
+        self.replay.save(tmp / "replay.npz")
+        state = {
+            "episode": self.episode,
+            "env_steps": self.env_steps,
+            "updates": self.updates,
+            "update_credit": self._update_credit,
+            "rng": self.rng.bit_generator.state,
+            "world_rng": self.world.rng.bit_generator.state,
+        }
+        with open(tmp / "state.pkl", "wb") as fh:
+            pickle.dump(state, fh)
+        (tmp / "DONE").write_text("ok\n")
+        old = path.with_name(path.name + ".old")
+        shutil.rmtree(old, ignore_errors=True)
+        if path.exists():
+            path.rename(old)
+        tmp.rename(path)
+        shutil.rmtree(old, ignore_errors=True)
+
+    def load_checkpoint(self, path: Path) -> None:
+        path = Path(path)
+        if not (path / "DONE").is_file():
+            raise FileNotFoundError(f"no complete checkpoint at {path}")
+        self.team.load_state_dict(torch.load(path / "team.pt", map_location=self.team.device))
+        self.replay = ReplayTable.load(path / "replay.npz")
+        with open(path / "state.pkl", "rb") as fh:
+            state = pickle.load(fh)
+        self.episode = state["episode"]
+        self.env_steps = state["env_steps"]
+        self.updates = state["updates"]
+        self._update_credit = state["update_credit"]
+        self.rng.bit_generator.state = state["rng"]
+        self.world.rng.bit_generator.state = state["world_rng"]
+
+    def target_flat(self) -> torch.Tensor:
+        """The team's current θ⁻ (what evaluation drives bodies with)."""
+        return self.team.learner.target_flat.detach().cpu()

@@ -1,0 +1,102 @@
+"""A worker's share of a team: its slot networks, their optimizer, and the team's θ⁻."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+
+from mapf.learn.acting import epsilon_greedy
+from mapf.learn.dqn import SlotLearner
+from mapf.learn.ensemble import NetSpec, SlotEnsemble
+from mapf.learn.inputs import to_input
+from mapf.learn.presets import TrainConfig
+from mapf.learn.replay import TransitionBatch
+
+
+class SlotTeam:
+    """Slots acting for bodies and learning from a shared replay; used by every runner."""
+
+    def __init__(self, cfg: TrainConfig, spec: NetSpec, n_slots: int, device: str = "cpu"):
+        self.cfg = cfg
+        self.spec = spec
+        self.device = torch.device(device)
+        # One seed for every slot of the team (DESIGN §4): the mean stays a good network.
+        self.ensemble = SlotEnsemble(spec, n_slots, seed=cfg.seed, device=device)
+        self.learner = SlotLearner(
+            self.ensemble,
+            lr=cfg.lr,
+            gamma=cfg.gamma,
+            chunk_slots=cfg.chunk_slots,
+            grad_clip=cfg.grad_clip,
+        )
+        self.learner.set_target(self.ensemble.mean_flat())
+        self.target_version = 0
+
+    @property
+    def n_slots(self) -> int:
+        return self.ensemble.n_slots
+
+    @property
+    def batch_transitions(self) -> int:
+        """Transitions one update consumes: every slot gets its own batch."""
+        return self.n_slots * self.cfg.batch_size
+
+    @torch.no_grad()
+    def act(
+        self,
+        slots: np.ndarray,
+        spatial: np.ndarray,
+        features: np.ndarray,
+        eps: float,
+        rng: np.random.Generator,
+    ) -> np.ndarray:
+        """ε-greedy actions for bodies, each through its own slot's network, in one batched op."""
+        if slots.size == 0:
+            return np.zeros(0, dtype=np.int64)
+        x = torch.from_numpy(to_input(spatial, features)).to(self.device)
+        q = self.ensemble.act_values(torch.from_numpy(slots).to(self.device), x)
+        return epsilon_greedy(q, eps, rng)
+
+    def train(self, batch: TransitionBatch) -> dict[str, float]:
+        """One gradient step for every slot; `batch` holds n_slots × batch_size transitions."""
+        return self.learner.update(self._slot_tensors(batch))
+
+    def _slot_tensors(self, batch: TransitionBatch) -> dict[str, torch.Tensor]:
+        s, b = self.n_slots, self.cfg.batch_size
+        if len(batch) != s * b:
+            raise ValueError(f"expected {s * b} transitions, got {len(batch)}")
+
+        def shaped(a: np.ndarray) -> torch.Tensor:
+            return torch.from_numpy(np.ascontiguousarray(a)).to(self.device).reshape(s, b, *a.shape[1:])
+
+        return {
+            "obs": shaped(to_input(batch.spatial, batch.features)),
+            "actions": shaped(batch.actions.astype(np.int64)),
+            "rewards": shaped(batch.rewards.astype(np.float32)),
+            "next_obs": shaped(to_input(batch.next_spatial, batch.next_features)),
+            "dones": shaped(batch.dones.astype(np.float32)),
+        }
+
+    def set_target(self, flat: torch.Tensor, version: int) -> None:
+        """Swap in a newer θ⁻ (older versions are ignored)."""
+        if version > self.target_version or version == 0:
+            self.learner.set_target(flat.to(self.device))
+            self.target_version = version
+
+    def average_target(self, version: int) -> None:
+        """In-process averaging: θ⁻ := mean of this team's slots (Eq. 9)."""
+        self.set_target(self.ensemble.mean_flat().detach(), version)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "ensemble": self.ensemble.state_dict(),
+            "learner": self.learner.state_dict(),
+            "target_version": self.target_version,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.ensemble.load_state_dict(state["ensemble"])
+        self.learner.load_state_dict(state["learner"])
+        self.target_version = int(state["target_version"])

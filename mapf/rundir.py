@@ -1,0 +1,85 @@
+"""The run directory: settings.json, metrics.jsonl, TensorBoard scalars, checkpoints, evaluation."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+from mapf.learn.presets import TrainConfig
+
+SETTINGS = "settings.json"
+METRICS = "metrics.jsonl"
+CHECKPOINT = "checkpoint"
+
+# CleanRL-style TensorBoard names for the per-episode metrics we log.
+TB_NAMES = {
+    "completion": "charts/completion",
+    "success": "charts/success",
+    "reward_per_agent": "charts/episodic_return",
+    "steps": "charts/episodic_length",
+    "epsilon": "charts/epsilon",
+    "env_steps_per_s": "charts/SPS",
+    "updates_per_s": "charts/updates_per_s",
+    "loss": "losses/td_loss",
+    "q_mean": "losses/q_values",
+    "collisions": "charts/collisions",
+}
+
+
+def write_json_atomic(path: Path, data: Any) -> None:
+    """Write JSON through a temp file and a rename, so a crash never leaves half a file."""
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    with open(tmp, "w") as fh:
+        json.dump(data, fh, indent=2, sort_keys=True)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def load_settings(run_dir: Path) -> TrainConfig:
+    """Read the training config a run was started with."""
+    path = Path(run_dir) / SETTINGS
+    if not path.is_file():
+        raise FileNotFoundError(f"{run_dir} is not a run directory (no {SETTINGS})")
+    data = json.loads(path.read_text())
+    return TrainConfig.model_validate(data["config"])
+
+
+class RunDir:
+    """Owns the files of one run; metrics go to JSONL and TensorBoard at once."""
+
+    def __init__(self, path: Path, config: TrainConfig, extra: dict[str, Any] | None = None):
+        self.path = Path(path)
+        self.path.mkdir(parents=True, exist_ok=True)
+        settings = {"config": config.model_dump(mode="json"), **(extra or {})}
+        write_json_atomic(self.path / SETTINGS, settings)
+        self._metrics = open(self.path / METRICS, "a", buffering=1)
+        self._tb: Any = None
+        try:
+            from tensorboardX import SummaryWriter
+
+            self._tb = SummaryWriter(str(self.path / "tb"))
+        except ImportError:  # TensorBoard scalars are a convenience; JSONL is the record
+            self._tb = None
+
+    @property
+    def checkpoint_dir(self) -> Path:
+        return self.path / CHECKPOINT
+
+    def log(self, record: dict[str, Any], step: int) -> None:
+        """Append one JSON line and the matching TensorBoard scalars."""
+        self._metrics.write(json.dumps(record, sort_keys=True) + "\n")
+        if self._tb is None:
+            return
+        for key, name in TB_NAMES.items():
+            value = record.get(key)
+            if isinstance(value, int | float) and math.isfinite(value):
+                self._tb.add_scalar(name, value, step)
+
+    def close(self) -> None:
+        self._metrics.close()
+        if self._tb is not None:
+            self._tb.close()

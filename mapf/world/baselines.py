@@ -1,0 +1,131 @@
+"""Reference policies on the same protocol: random walk, local greedy heuristic, omniscient oracle."""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from mapf.world.grid import ACTION_DELTAS, DOWN, LEFT, N_ACTIONS, RIGHT, STAY, UP, GridWorld, Observation
+
+# Channel indices of the observation (contract: 0 walls, 1 own agents, 2 own uncovered goals).
+_WALL, _AGENTS, _GOALS = 0, 1, 2
+_MOVES = np.array([UP, DOWN, LEFT, RIGHT], dtype=np.int64)
+
+
+class Policy(Protocol):
+    """Anything that picks one action per agent each step."""
+
+    def reset(self, world: GridWorld) -> None: ...
+
+    def act(self, world: GridWorld, obs: Observation) -> np.ndarray: ...
+
+
+class RandomPolicy:
+    """Uniform random actions: the random-walk lower bound."""
+
+    def __init__(self, seed: int = 0) -> None:
+        self.rng = np.random.default_rng(seed)
+
+    def reset(self, world: GridWorld) -> None:
+        pass
+
+    def act(self, world: GridWorld, obs: Observation) -> np.ndarray:
+        return self.rng.integers(0, N_ACTIONS, size=world.n_agents)
+
+
+def _toward(dr: np.ndarray, dc: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """The move that reduces the larger of |dr|, |dc| (ties broken at random); STAY at zero."""
+    vertical = np.where(dr > 0, DOWN, UP)
+    horizontal = np.where(dc > 0, RIGHT, LEFT)
+    prefer_vertical = (np.abs(dr) > np.abs(dc)) | (
+        (np.abs(dr) == np.abs(dc)) & (rng.random(dr.shape[0]) < 0.5)
+    )
+    action = np.where(prefer_vertical, vertical, horizontal)
+    return np.where((dr == 0) & (dc == 0), STAY, action)
+
+
+class GreedyPolicy:
+    """Local heuristic from the observation alone: nearest visible goal, else wander straight on."""
+
+    def __init__(self, seed: int = 0, turn_prob: float = 0.02) -> None:
+        self.rng = np.random.default_rng(seed)
+        self.turn_prob = turn_prob
+        self.heading = np.zeros(0, dtype=np.int64)
+
+    def reset(self, world: GridWorld) -> None:
+        self.heading = self.rng.choice(_MOVES, size=world.n_agents)
+
+    def act(self, world: GridWorld, obs: Observation) -> np.ndarray:
+        frame = obs.spatial[:, 1]
+        n, _, side, _ = frame.shape
+        k = side // 2
+        offsets = np.arange(side) - k
+        dist = np.abs(offsets)[:, None] + np.abs(offsets)[None, :]
+        goals = frame[:, _GOALS].reshape(n, -1)
+        masked = np.where(goals, dist.reshape(-1)[None, :], np.iinfo(np.int64).max)
+        nearest = masked.argmin(axis=1)
+        sees_goal = goals.any(axis=1)
+        dr, dc = offsets[nearest // side], offsets[nearest % side]
+        seek = _toward(dr, dc, self.rng)
+        # Wander: keep the heading; turn when the next cell is a wall or at random.
+        delta = ACTION_DELTAS[self.heading]
+        ahead_wall = frame[np.arange(n), _WALL, k + delta[:, 0], k + delta[:, 1]]
+        turn = ahead_wall | (self.rng.random(n) < self.turn_prob)
+        self.heading = np.where(turn, self.rng.choice(_MOVES, size=n), self.heading)
+        return np.where(sees_goal, seek, self.heading)
+
+
+class OraclePolicy:
+    """Omniscient upper bound: optimal agent-goal assignment on Manhattan distance, then shortest moves."""
+
+    def __init__(self, seed: int = 0, reassign_every: int = 20) -> None:
+        self.rng = np.random.default_rng(seed)
+        self.reassign_every = reassign_every
+        self.target = np.zeros((0, 2), dtype=np.int64)
+        self.assigned = np.zeros(0, dtype=bool)
+        self.steps_since = 0
+
+    def reset(self, world: GridWorld) -> None:
+        self.target = world.positions.copy()
+        self.assigned = np.zeros(world.n_agents, dtype=bool)
+        self.steps_since = self.reassign_every  # assign on the first step
+
+    def _assign(self, world: GridWorld) -> None:
+        self.target = world.positions.copy()
+        self.assigned[:] = False
+        free_goal = (world.goal_team >= 0) & ~world.covered
+        for team in np.unique(world.teams):
+            agents = np.flatnonzero((world.teams == team) & ~world.committed)
+            goals = np.argwhere(free_goal & (world.goal_team == team))
+            if agents.size == 0 or goals.size == 0:
+                continue
+            pos = world.positions[agents]
+            cost = np.abs(pos[:, None, :] - goals[None, :, :]).sum(axis=2)
+            rows, cols = linear_sum_assignment(cost)
+            self.target[agents[rows]] = goals[cols]
+            self.assigned[agents[rows]] = True
+        self.steps_since = 0
+
+    def act(self, world: GridWorld, obs: Observation) -> np.ndarray:
+        rows, cols = self.target[:, 0], self.target[:, 1]
+        # A target is stale once another agent covered it (or it never was a goal).
+        stale = world.covered[rows, cols] | (world.goal_team[rows, cols] < 0)
+        if self.steps_since >= self.reassign_every or (stale & self.assigned & ~world.committed).any():
+            self._assign(world)
+        self.steps_since += 1
+        delta = self.target - world.positions
+        return _toward(delta[:, 0], delta[:, 1], self.rng)
+
+
+def make_baseline(name: str, seed: int = 0) -> Policy:
+    """Build a reference policy by name."""
+    policies: dict[str, type[RandomPolicy] | type[GreedyPolicy] | type[OraclePolicy]] = {
+        "random": RandomPolicy,
+        "greedy": GreedyPolicy,
+        "oracle": OraclePolicy,
+    }
+    if name not in policies:
+        raise ValueError(f"unknown policy {name!r}; choose one of {sorted(policies)}")
+    return policies[name](seed=seed)

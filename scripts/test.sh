@@ -1,0 +1,8 @@
+#!/usr/bin/env bash
+# The test command: creates .venv if missing, then lint, type-check and every test (slow ones too).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/bootstrap.sh
+.venv/bin/ruff check mapf services bench tests
+.venv/bin/mypy mapf services bench
+exec .venv/bin/pytest -q -p no:cacheprovider "$@"
