@@ -1,0 +1,1 @@
+"""Learning core: stacked per-slot Q-nets, double DQN, replay table, averaging, schedules."""

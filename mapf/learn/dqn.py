@@ -1,0 +1,174 @@
+"""Double-DQN learning for a SlotEnsemble: one shared target θ⁻, independent Adam per slot."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from mapf.learn.ensemble import Device, SlotEnsemble, mlp_forward
+from mapf.learn.inputs import to_input
+from mapf.learn.replay import TransitionBatch
+
+
+def double_dqn_target(
+    rewards: torch.Tensor,
+    dones: torch.Tensor,
+    q_next_online: torch.Tensor,
+    q_next_target: torch.Tensor,
+    gamma: float,
+) -> torch.Tensor:
+    """y = r + γ·(1−done)·Q(s′, argmaxₐ Q(s′,a;θᵢ); θ⁻); Q arrays are (..., A), r/done (...)."""
+    a_star = q_next_online.argmax(dim=-1, keepdim=True)
+    q_eval = q_next_target.gather(-1, a_star).squeeze(-1)
+    not_done = 1.0 - dones.to(q_eval.dtype)
+    return rewards.to(q_eval.dtype) + gamma * not_done * q_eval
+
+
+@dataclass
+class SlotBatch:
+    """One sampled batch per slot: inputs (S, B, D), actions/rewards/dones (S, B)."""
+
+    obs: torch.Tensor  # float32 (S, B, D)
+    actions: torch.Tensor  # int64 (S, B)
+    rewards: torch.Tensor  # float32 (S, B)
+    next_obs: torch.Tensor  # float32 (S, B, D)
+    dones: torch.Tensor  # bool or float (S, B)
+
+    @staticmethod
+    def from_transitions(batch: TransitionBatch, n_slots: int, device: Device = "cpu") -> SlotBatch:
+        """Split S·B transitions slot-major (rows s·B … s·B+B−1 go to slot s) into net inputs."""
+        n = len(batch)
+        if n_slots < 1 or n % n_slots:
+            raise ValueError(f"{n} transitions do not split evenly into {n_slots} slots")
+        b = n // n_slots
+
+        def t(a: np.ndarray, *shape: int) -> torch.Tensor:
+            return torch.from_numpy(np.ascontiguousarray(a)).reshape(n_slots, b, *shape).to(device)
+
+        x = to_input(batch.spatial, batch.features)
+        nx = to_input(batch.next_spatial, batch.next_features)
+        return SlotBatch(
+            obs=t(x, x.shape[1]),
+            actions=t(batch.actions.astype(np.int64)),
+            rewards=t(batch.rewards.astype(np.float32)),
+            next_obs=t(nx, nx.shape[1]),
+            dones=t(batch.dones.astype(np.bool_)),
+        )
+
+
+class SlotLearner:
+    """Trains every slot of `ensemble` on its own batch with double DQN against one θ⁻.
+
+    A single Adam over the stacked tensors is an independent Adam per slot because Adam is
+    elementwise and each slot's loss only reaches its own slice. (Its step count is shared,
+    so this holds exactly as long as every update trains every slot, as `update` does.)
+    """
+
+    def __init__(
+        self,
+        ensemble: SlotEnsemble,
+        lr: float,
+        gamma: float,
+        chunk_slots: int = 64,
+        grad_clip: float | None = 10.0,
+        huber_delta: float = 1.0,
+    ) -> None:
+        if chunk_slots < 1:
+            raise ValueError(f"chunk_slots must be >= 1, got {chunk_slots}")
+        if grad_clip is not None and grad_clip <= 0:
+            raise ValueError(f"grad_clip must be > 0 or None, got {grad_clip}")
+        self.ensemble = ensemble
+        self.gamma = float(gamma)
+        self.chunk_slots = int(chunk_slots)
+        self.grad_clip = grad_clip
+        self.huber_delta = float(huber_delta)
+        self.optimizer = torch.optim.Adam(ensemble.parameters(), lr=lr)
+        # Slots share their start, so their mean is that start: a sound θ⁻ before round 0.
+        self.target_flat: torch.Tensor = ensemble.mean_flat().clone()
+        self.n_updates = 0
+
+    def set_target(self, flat: torch.Tensor) -> None:
+        """θ⁻ := flat (copied onto the ensemble's device)."""
+        if flat.shape != self.target_flat.shape:
+            want = tuple(self.target_flat.shape)
+            raise ValueError(f"target must be {want}, got {tuple(flat.shape)}")
+        self.target_flat = flat.detach().to(self.ensemble.device, self.target_flat.dtype).clone()
+
+    def update(self, batch: SlotBatch) -> dict[str, float]:
+        """One gradient step for every slot; returns loss (mean over slots), q_mean, td_abs_mean,
+        grad_norm (mean per-slot norm before clipping)."""
+        ens = self.ensemble
+        s, dev = ens.n_slots, ens.device
+        obs, next_obs = batch.obs.to(dev), batch.next_obs.to(dev)
+        actions, rewards = batch.actions.to(dev), batch.rewards.to(dev)
+        dones = batch.dones.to(dev)
+        if obs.ndim != 3 or obs.shape[0] != s or next_obs.shape != obs.shape:
+            raise ValueError(f"obs/next_obs must be ({s}, B, D), got {tuple(obs.shape)}")
+        b, d = obs.shape[1], obs.shape[2]
+        for name, a in (("actions", actions), ("rewards", rewards), ("dones", dones)):
+            if a.shape != (s, b):
+                raise ValueError(f"{name} must be ({s}, {b}), got {tuple(a.shape)}")
+
+        self.optimizer.zero_grad(set_to_none=True)
+        loss_sum = q_sum = td_sum = 0.0
+        # Chunks bound activation memory (700 slots at once needed 12.6 GB); grads accumulate.
+        for c0 in range(0, s, self.chunk_slots):
+            c1 = min(s, c0 + self.chunk_slots)
+            with torch.no_grad():
+                q_next_online = ens.forward_slots(next_obs[c0:c1], c0, c1)
+                q_next_target = mlp_forward(
+                    self.target_flat, ens.spec, next_obs[c0:c1].reshape(-1, d)
+                ).view(c1 - c0, b, -1)
+                y = double_dqn_target(
+                    rewards[c0:c1], dones[c0:c1], q_next_online, q_next_target, self.gamma
+                )
+            q = ens.forward_slots(obs[c0:c1], c0, c1)
+            q_sa = q.gather(2, actions[c0:c1].unsqueeze(2)).squeeze(2)
+            per_slot = F.huber_loss(q_sa, y, reduction="none", delta=self.huber_delta).mean(1)
+            loss = per_slot.sum()  # slots' losses are independent: the sum keeps their grads apart
+            loss.backward()
+            loss_sum += float(loss.detach())
+            q_sum += float(q_sa.detach().sum())
+            td_sum += float((y - q_sa.detach()).abs().sum())
+
+        grad_norm = self._clip_per_slot()
+        self.optimizer.step()
+        self.n_updates += 1
+        return {
+            "loss": loss_sum / s,
+            "q_mean": q_sum / (s * b),
+            "td_abs_mean": td_sum / (s * b),
+            "grad_norm": grad_norm,
+        }
+
+    @torch.no_grad()
+    def _clip_per_slot(self) -> float:
+        """Scale each slot's grad to norm ≤ grad_clip (a global norm would couple slots)."""
+        grads = [p.grad for p in self.ensemble.parameters() if p.grad is not None]
+        sq = torch.zeros(self.ensemble.n_slots, device=self.ensemble.device)
+        for g in grads:
+            sq += g.pow(2).flatten(1).sum(1)
+        norms = sq.sqrt()
+        if self.grad_clip is not None:
+            # Same rule as clip_grad_norm_: coef = clip / (norm + 1e-6), capped at 1.
+            coef = (self.grad_clip / (norms + 1e-6)).clamp(max=1.0)
+            for g in grads:
+                g.mul_(coef.view(-1, *([1] * (g.ndim - 1))))
+        return float(norms.mean())
+
+    def state_dict(self) -> dict[str, Any]:
+        """Optimizer state, θ⁻ and the update count (the ensemble checkpoints itself)."""
+        return {
+            "optimizer": self.optimizer.state_dict(),
+            "target_flat": self.target_flat.detach().cpu().clone(),
+            "n_updates": self.n_updates,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.set_target(state["target_flat"])
+        self.n_updates = int(state["n_updates"])

@@ -1,0 +1,200 @@
+"""Stacked per-slot Q-networks: S ReLU MLPs held as (S, in, out) tensors and run with baddbmm."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+Device = str | torch.device
+
+
+@dataclass(frozen=True)
+class NetSpec:
+    """Shape of one Q-network: obs_dim -> hidden... -> n_actions, ReLU between layers."""
+
+    obs_dim: int
+    n_actions: int
+    hidden: tuple[int, ...] = (256, 256)
+
+    @property
+    def layer_dims(self) -> list[tuple[int, int]]:
+        """(in, out) per linear layer."""
+        dims = [self.obs_dim, *self.hidden, self.n_actions]
+        return list(zip(dims[:-1], dims[1:], strict=True))
+
+    @property
+    def n_params(self) -> int:
+        """Length P of the flat parameter vector."""
+        return sum(i * o + o for i, o in self.layer_dims)
+
+
+def flat_layout(spec: NetSpec) -> list[tuple[int, int, int]]:
+    """Per layer: (offset of W, in, out); W is stored (in, out) row-major, b (out,) follows."""
+    out: list[tuple[int, int, int]] = []
+    off = 0
+    for i, o in spec.layer_dims:
+        out.append((off, i, o))
+        off += i * o + o
+    return out
+
+
+def init_flat(spec: NetSpec, seed: int, device: Device = "cpu") -> torch.Tensor:
+    """(P,) float32 parameters of one net: W, b ~ U(-1/√in, 1/√in) as nn.Linear's default init.
+
+    Drawn on the CPU from a private generator so the result depends on `seed` only, not on the
+    device or the global torch RNG.
+    """
+    gen = torch.Generator(device="cpu").manual_seed(int(seed))
+    parts: list[torch.Tensor] = []
+    for i, o in spec.layer_dims:
+        bound = 1.0 / math.sqrt(i)
+        parts.append(torch.empty(i * o).uniform_(-bound, bound, generator=gen))
+        parts.append(torch.empty(o).uniform_(-bound, bound, generator=gen))
+    return torch.cat(parts).to(device)
+
+
+def mlp_forward(flat: torch.Tensor, spec: NetSpec, x: torch.Tensor) -> torch.Tensor:
+    """Q-values (B, A) of the net whose flat parameters are `flat`, for inputs x (B, D)."""
+    if flat.shape != (spec.n_params,):
+        raise ValueError(f"flat must be ({spec.n_params},), got {tuple(flat.shape)}")
+    h = x
+    layout = flat_layout(spec)
+    for k, (off, i, o) in enumerate(layout):
+        w = flat[off : off + i * o].view(i, o)  # views into flat: no parameter copies
+        b = flat[off + i * o : off + i * o + o]
+        h = torch.addmm(b, h, w)
+        if k < len(layout) - 1:
+            h = torch.relu(h)
+    return h
+
+
+class SlotEnsemble(nn.Module):
+    """S slot networks as stacked parameters w{l} (S, in, out) and b{l} (S, 1, out)."""
+
+    def __init__(self, spec: NetSpec, n_slots: int, seed: int, device: Device = "cpu") -> None:
+        super().__init__()
+        if n_slots < 1:
+            raise ValueError(f"n_slots must be >= 1, got {n_slots}")
+        self.spec = spec
+        self.n_slots = int(n_slots)
+        self._n_layers = len(spec.layer_dims)
+        for k, (i, o) in enumerate(spec.layer_dims):
+            self.register_parameter(
+                f"w{k}", nn.Parameter(torch.empty(n_slots, i, o, device=device))
+            )
+            self.register_parameter(
+                f"b{k}", nn.Parameter(torch.empty(n_slots, 1, o, device=device))
+            )
+        # Common start for every slot (DESIGN §4): averaging only makes sense from one init.
+        self.load_flat_all(init_flat(spec, seed, device))
+
+    @property
+    def device(self) -> torch.device:
+        """Device the parameters live on."""
+        return self.weights()[0].device
+
+    def weights(self) -> list[nn.Parameter]:
+        """Stacked weights, one (S, in, out) per layer."""
+        return [self.get_parameter(f"w{k}") for k in range(self._n_layers)]
+
+    def biases(self) -> list[nn.Parameter]:
+        """Stacked biases, one (S, 1, out) per layer."""
+        return [self.get_parameter(f"b{k}") for k in range(self._n_layers)]
+
+    def forward_slots(self, x: torch.Tensor, start: int, stop: int) -> torch.Tensor:
+        """(stop-start, B, D) -> (stop-start, B, A) through slots [start, stop) (param views)."""
+        if x.ndim != 3 or x.shape[0] != stop - start:
+            raise ValueError(f"x must be ({stop - start}, B, D), got {tuple(x.shape)}")
+        h = x
+        for k, (w, b) in enumerate(zip(self.weights(), self.biases(), strict=True)):
+            h = torch.baddbmm(b[start:stop], h, w[start:stop])
+            if k < self._n_layers - 1:
+                h = torch.relu(h)
+        return h
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Q-values (S, B, A) for x (S, B, D): slot s's net applied to x[s]."""
+        return self.forward_slots(x, 0, self.n_slots)
+
+    @torch.no_grad()
+    def act_values(self, slots: torch.Tensor | np.ndarray, x: torch.Tensor) -> torch.Tensor:
+        """Q-values (N, A) of body j under slot slots[j]'s net, for x (N, D); no autograd.
+
+        Bodies are grouped by slot into one zero-padded (S', Bmax, D) tensor and run as one
+        baddbmm per layer; weights are never gathered per body (that would cost N×P memory).
+        Only the slot range [min, max] that is used runs, as parameter views: round-robin maps
+        with fewer bodies than slots use a prefix.
+        """
+        slots_t = torch.as_tensor(slots, dtype=torch.long, device=x.device).reshape(-1)
+        n = slots_t.shape[0]
+        if x.ndim != 2 or x.shape[0] != n:
+            raise ValueError(f"x must be (N={n}, D), got {tuple(x.shape)}")
+        if n == 0:
+            return x.new_zeros((0, self.spec.n_actions))
+        lo, hi = int(slots_t.min()), int(slots_t.max()) + 1
+        if lo < 0 or hi > self.n_slots:
+            raise ValueError(f"slot ids must be in [0, {self.n_slots}), got [{lo}, {hi - 1}]")
+        rel = slots_t - lo
+        counts = torch.bincount(rel, minlength=hi - lo)
+        order = torch.argsort(rel, stable=True)
+        grouped = rel[order]
+        starts = torch.cumsum(counts, 0) - counts
+        rank = torch.arange(n, device=x.device) - starts[grouped]  # position within its slot
+        padded = x.new_zeros((hi - lo, int(counts.max()), x.shape[1]))
+        padded[grouped, rank] = x[order]
+        q = self.forward_slots(padded, lo, hi)
+        out = x.new_empty((n, self.spec.n_actions))
+        out[order] = q[grouped, rank]
+        return out
+
+    @torch.no_grad()
+    def sum_flat(self) -> torch.Tensor:
+        """(P,) Σθ over all slots, in init_flat's layout."""
+        parts: list[torch.Tensor] = []
+        for w, b in zip(self.weights(), self.biases(), strict=True):
+            parts.append(w.sum(0).reshape(-1))
+            parts.append(b.sum(0).reshape(-1))
+        return torch.cat(parts)
+
+    def mean_flat(self) -> torch.Tensor:
+        """(P,) mean θ over all slots."""
+        return self.sum_flat() / self.n_slots
+
+    @torch.no_grad()
+    def get_slot_flat(self, i: int) -> torch.Tensor:
+        """(P,) copy of slot i's parameters."""
+        parts: list[torch.Tensor] = []
+        for w, b in zip(self.weights(), self.biases(), strict=True):
+            parts.append(w[i].reshape(-1))
+            parts.append(b[i].reshape(-1))
+        return torch.cat(parts)
+
+    def _check_flat(self, flat: torch.Tensor) -> torch.Tensor:
+        if flat.shape != (self.spec.n_params,):
+            raise ValueError(f"flat must be ({self.spec.n_params},), got {tuple(flat.shape)}")
+        return flat.to(device=self.device, dtype=self.weights()[0].dtype)
+
+    @torch.no_grad()
+    def set_slot_flat(self, i: int, flat: torch.Tensor) -> None:
+        """Slot i := flat (in place, so optimizer references stay valid)."""
+        flat = self._check_flat(flat)
+        for (off, n_in, n_out), w, b in zip(
+            flat_layout(self.spec), self.weights(), self.biases(), strict=True
+        ):
+            w[i].copy_(flat[off : off + n_in * n_out].view(n_in, n_out))
+            b[i].copy_(flat[off + n_in * n_out : off + n_in * n_out + n_out].view(1, n_out))
+
+    @torch.no_grad()
+    def load_flat_all(self, flat: torch.Tensor) -> None:
+        """Every slot := flat (in place)."""
+        flat = self._check_flat(flat)
+        for (off, n_in, n_out), w, b in zip(
+            flat_layout(self.spec), self.weights(), self.biases(), strict=True
+        ):
+            wb = off + n_in * n_out
+            w.copy_(flat[off:wb].view(1, n_in, n_out).expand_as(w))
+            b.copy_(flat[wb : wb + n_out].view(1, 1, n_out).expand_as(b))

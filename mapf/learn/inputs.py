@@ -1,0 +1,56 @@
+"""Observation plumbing: network input vectors and bit-packing of binary spatial observations."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+
+def spatial_bits(shape: Sequence[int]) -> int:
+    """Number of bits in one row of a spatial observation of per-row `shape`."""
+    return int(np.prod(shape, dtype=np.int64))
+
+
+def packed_nbytes(shape: Sequence[int]) -> int:
+    """Bytes per row after `pack_spatial` of a per-row `shape`."""
+    return (spatial_bits(shape) + 7) // 8
+
+
+def to_input(spatial: np.ndarray, features: np.ndarray) -> np.ndarray:
+    """float32 (n, D): each row's spatial bits flattened (C order), then its features."""
+    n = spatial.shape[0]
+    if features.ndim != 2 or features.shape[0] != n:
+        raise ValueError(f"features must be (n={n}, F), got {features.shape}")
+    flat = spatial.reshape(n, -1)
+    bits = flat.shape[1]
+    # One allocation, two slice copies: no concatenate temporaries.
+    out = np.empty((n, bits + features.shape[1]), dtype=np.float32)
+    out[:, :bits] = flat
+    out[:, bits:] = features
+    return out
+
+
+def pack_spatial(spatial: np.ndarray) -> np.ndarray:
+    """uint8 (n, nbytes): each row's bits (flattened, C order) packed big-endian, zero-padded."""
+    if spatial.ndim < 1:
+        raise ValueError("spatial must have a leading row axis")
+    flat = spatial.reshape(spatial.shape[0], -1)
+    if flat.dtype != np.bool_:
+        flat = flat != 0
+    return np.packbits(flat, axis=1)
+
+
+def unpack_spatial(packed: np.ndarray, shape: Sequence[int]) -> np.ndarray:
+    """bool (n, *shape) from `pack_spatial` output; `shape` is the per-row shape."""
+    shape = tuple(int(s) for s in shape)
+    bits = spatial_bits(shape)
+    if packed.ndim != 2 or packed.shape[1] != (bits + 7) // 8:
+        raise ValueError(
+            f"packed must be (n, {(bits + 7) // 8}) for row shape {shape}, got {packed.shape}"
+        )
+    if packed.dtype != np.uint8:
+        raise ValueError(f"packed must be uint8, got {packed.dtype}")
+    unpacked = np.unpackbits(packed, axis=1, count=bits)
+    # unpackbits yields 0/1 bytes, which are valid numpy bools: a view, not a copy.
+    return unpacked.view(np.bool_).reshape((packed.shape[0], *shape))
