@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 from typing import Any
 
@@ -163,12 +164,15 @@ class SlotLearner:
     def state_dict(self) -> dict[str, Any]:
         """Optimizer state, θ⁻ and the update count (the ensemble checkpoints itself)."""
         return {
-            "optimizer": self.optimizer.state_dict(),
+            # Deep copy: Adam's state_dict hands out its live m/v tensors, and a learner loaded
+            # from it would share them, each update moving the other's state.
+            "optimizer": copy.deepcopy(self.optimizer.state_dict()),
             "target_flat": self.target_flat.detach().cpu().clone(),
             "n_updates": self.n_updates,
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.optimizer.load_state_dict(state["optimizer"])
+        """Restore what `state_dict` returned (copied, so `state` stays independent)."""
+        self.optimizer.load_state_dict(copy.deepcopy(state["optimizer"]))
         self.set_target(state["target_flat"])
         self.n_updates = int(state["n_updates"])
