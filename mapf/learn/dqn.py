@@ -10,7 +10,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from mapf.learn.ensemble import Device, SlotEnsemble, mlp_forward
+from mapf.learn.ensemble import Device, SlotEnsemble, mlp_forward, stacked_forward
 from mapf.learn.inputs import to_input
 from mapf.learn.replay import TransitionBatch
 
@@ -87,7 +87,10 @@ class SlotLearner:
         self.chunk_slots = int(chunk_slots)
         self.grad_clip = grad_clip
         self.huber_delta = float(huber_delta)
-        self.optimizer = torch.optim.Adam(ensemble.parameters(), lr=lr)
+        # Fused Adam is one pass over p, g, m, v instead of ~8 foreach passes: the optimizer step
+        # was ~40 % of an update on CPU (the stacked slots make it a big elementwise op).
+        fused = ensemble.device.type in ("cpu", "cuda")
+        self.optimizer = torch.optim.Adam(ensemble.parameters(), lr=lr, fused=fused)
         # Slots share their start, so their mean is that start: a sound θ⁻ before round 0.
         self.target_flat: torch.Tensor = ensemble.mean_flat().clone()
         self.n_updates = 0
@@ -100,8 +103,11 @@ class SlotLearner:
         self.target_flat = flat.detach().to(self.ensemble.device, self.target_flat.dtype).clone()
 
     def update(self, batch: SlotBatch) -> dict[str, float]:
-        """One gradient step for every slot; returns loss (mean over slots), q_mean, td_abs_mean,
-        grad_norm (mean per-slot norm before clipping)."""
+        """One gradient step for every slot, each on its own batch row batch.*[slot].
+
+        Returns loss (mean over slots of the per-slot mean Huber loss), q_mean (mean Q(s,a)),
+        td_abs_mean (mean |y − Q(s,a)|) and grad_norm (mean per-slot norm before clipping).
+        """
         ens = self.ensemble
         s, dev = ens.n_slots, ens.device
         obs, next_obs = batch.obs.to(dev), batch.next_obs.to(dev)
@@ -114,9 +120,20 @@ class SlotLearner:
             if a.shape != (s, b):
                 raise ValueError(f"{name} must be ({s}, {b}), got {tuple(a.shape)}")
 
-        self.optimizer.zero_grad(set_to_none=True)
-        loss_sum = q_sum = td_sum = 0.0
-        # Chunks bound activation memory (700 slots at once needed 12.6 GB); grads accumulate.
+        weights, biases = ens.weights(), ens.biases()
+        params = [*weights, *biases]  # stacked, slot axis first
+        n_w = len(weights)
+        for p in params:
+            # Every chunk writes its own slots' rows, so the grads need no zero fill.
+            p.grad = torch.empty_like(p)
+        # Stats stay tensors until the end: float() per chunk would sync a GPU 3× per chunk.
+        loss_sum = torch.zeros((), device=dev)
+        q_sum = torch.zeros((), device=dev)
+        td_sum = torch.zeros((), device=dev)
+        # Chunks bound activation memory (700 slots at once needed 12.6 GB). Each chunk takes
+        # grads w.r.t. its parameter *slices* with autograd.grad and writes them into its rows:
+        # backward() into the full tensors would zero-fill and add a full-size gradient per
+        # chunk, O(S²/chunk) memory traffic.
         for c0 in range(0, s, self.chunk_slots):
             c1 = min(s, c0 + self.chunk_slots)
             with torch.no_grad():
@@ -127,22 +144,27 @@ class SlotLearner:
                 y = double_dqn_target(
                     rewards[c0:c1], dones[c0:c1], q_next_online, q_next_target, self.gamma
                 )
-            q = ens.forward_slots(obs[c0:c1], c0, c1)
+            views = [p[c0:c1] for p in params]
+            q = stacked_forward(views[:n_w], views[n_w:], obs[c0:c1])
             q_sa = q.gather(2, actions[c0:c1].unsqueeze(2)).squeeze(2)
             per_slot = F.huber_loss(q_sa, y, reduction="none", delta=self.huber_delta).mean(1)
             loss = per_slot.sum()  # slots' losses are independent: the sum keeps their grads apart
-            loss.backward()
-            loss_sum += float(loss.detach())
-            q_sum += float(q_sa.detach().sum())
-            td_sum += float((y - q_sa.detach()).abs().sum())
+            grads = torch.autograd.grad(loss, views)
+            with torch.no_grad():
+                for p, g in zip(params, grads, strict=True):
+                    assert p.grad is not None
+                    p.grad[c0:c1].copy_(g)
+            loss_sum += loss.detach()
+            q_sum += q_sa.detach().sum()
+            td_sum += (y - q_sa.detach()).abs().sum()
 
         grad_norm = self._clip_per_slot()
         self.optimizer.step()
         self.n_updates += 1
         return {
-            "loss": loss_sum / s,
-            "q_mean": q_sum / (s * b),
-            "td_abs_mean": td_sum / (s * b),
+            "loss": float(loss_sum) / s,
+            "q_mean": float(q_sum) / (s * b),
+            "td_abs_mean": float(td_sum) / (s * b),
             "grad_norm": grad_norm,
         }
 
@@ -152,13 +174,14 @@ class SlotLearner:
         grads = [p.grad for p in self.ensemble.parameters() if p.grad is not None]
         sq = torch.zeros(self.ensemble.n_slots, device=self.ensemble.device)
         for g in grads:
-            sq += g.pow(2).flatten(1).sum(1)
+            sq += torch.linalg.vector_norm(g.flatten(1), dim=1).square()
         norms = sq.sqrt()
         if self.grad_clip is not None:
             # Same rule as clip_grad_norm_: coef = clip / (norm + 1e-6), capped at 1.
             coef = (self.grad_clip / (norms + 1e-6)).clamp(max=1.0)
-            for g in grads:
-                g.mul_(coef.view(-1, *([1] * (g.ndim - 1))))
+            if bool((coef < 1.0).any()):  # skip a full pass over the grads when none clip
+                for g in grads:
+                    g.mul_(coef.view(-1, *([1] * (g.ndim - 1))))
         return float(norms.mean())
 
     def state_dict(self) -> dict[str, Any]:

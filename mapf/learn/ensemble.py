@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -72,6 +73,18 @@ def mlp_forward(flat: torch.Tensor, spec: NetSpec, x: torch.Tensor) -> torch.Ten
     return h
 
 
+def stacked_forward(
+    weights: Sequence[torch.Tensor], biases: Sequence[torch.Tensor], x: torch.Tensor
+) -> torch.Tensor:
+    """(S, B, D) -> (S, B, A) through stacked layers w (S, in, out), b (S, 1, out), ReLU between."""
+    h = x
+    for k, (w, b) in enumerate(zip(weights, biases, strict=True)):
+        h = torch.baddbmm(b, h, w)
+        if k < len(weights) - 1:
+            h = torch.relu(h)
+    return h
+
+
 class SlotEnsemble(nn.Module):
     """S slot networks as stacked parameters w{l} (S, in, out) and b{l} (S, 1, out)."""
 
@@ -109,12 +122,12 @@ class SlotEnsemble(nn.Module):
         """(stop-start, B, D) -> (stop-start, B, A) through slots [start, stop) (param views)."""
         if x.ndim != 3 or x.shape[0] != stop - start:
             raise ValueError(f"x must be ({stop - start}, B, D), got {tuple(x.shape)}")
-        h = x
-        for k, (w, b) in enumerate(zip(self.weights(), self.biases(), strict=True)):
-            h = torch.baddbmm(b[start:stop], h, w[start:stop])
-            if k < self._n_layers - 1:
-                h = torch.relu(h)
-        return h
+        if start == 0 and stop == self.n_slots:
+            # The parameters themselves: backward() through a slice would allocate and
+            # zero-fill a full-size gradient per layer before copying into it.
+            return stacked_forward(self.weights(), self.biases(), x)
+        ws = [w[start:stop] for w in self.weights()]
+        return stacked_forward(ws, [b[start:stop] for b in self.biases()], x)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """Q-values (S, B, A) for x (S, B, D): slot s's net applied to x[s]."""
@@ -124,11 +137,14 @@ class SlotEnsemble(nn.Module):
     def act_values(self, slots: torch.Tensor | np.ndarray, x: torch.Tensor) -> torch.Tensor:
         """Q-values (N, A) of body j under slot slots[j]'s net, for x (N, D); no autograd.
 
+        The result lives on the ensemble's device (x is moved there).
+
         Bodies are grouped by slot into one zero-padded (S', Bmax, D) tensor and run as one
         baddbmm per layer; weights are never gathered per body (that would cost N×P memory).
         Only the slot range [min, max] that is used runs, as parameter views: round-robin maps
         with fewer bodies than slots use a prefix.
         """
+        x = x.to(self.device)
         slots_t = torch.as_tensor(slots, dtype=torch.long, device=x.device).reshape(-1)
         n = slots_t.shape[0]
         if x.ndim != 2 or x.shape[0] != n:

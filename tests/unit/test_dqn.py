@@ -175,3 +175,20 @@ def test_linear_epsilon() -> None:
     assert linear_epsilon(100, 0.5, 0.01, 100) == pytest.approx(0.01)
     assert linear_epsilon(10_000, 0.5, 0.01, 100) == pytest.approx(0.01)
     assert linear_epsilon(3, 0.5, 0.01, 0) == 0.01
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_cuda_matches_cpu() -> None:
+    batch = random_batch(3, seed=4)
+    out = {}
+    for dev in ("cpu", "cuda"):
+        ens = SlotEnsemble(SPEC, 3, seed=0, device=dev)
+        learner = SlotLearner(ens, lr=1e-3, gamma=0.9, chunk_slots=2)
+        learner.set_target(init_flat(SPEC, 5))
+        learner.update(batch)
+        x = torch.rand(5, SPEC.obs_dim, generator=torch.Generator().manual_seed(0))
+        q = ens.act_values(torch.tensor([0, 2, 2, 1, 0]), x)
+        assert q.device.type == dev
+        out[dev] = (torch.stack(params(ens)).cpu(), q.cpu())
+    torch.testing.assert_close(out["cuda"][0], out["cpu"][0], rtol=1e-4, atol=1e-5)
+    torch.testing.assert_close(out["cuda"][1], out["cpu"][1], rtol=1e-4, atol=1e-5)
