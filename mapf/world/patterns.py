@@ -1,0 +1,194 @@
+"""Domain-randomised training patterns: points, strokes, blobs, glyphs and mixtures of them."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from mapf.world.font import FONT_HEIGHT, FONT_WIDTH, VISIBLE_CHARS, glyph
+from mapf.world.shapes import draw_polyline, draw_segments, draw_text
+
+_KINDS: tuple[str, ...] = ("points", "strokes", "blobs", "glyphs", "mixture")
+_MAX_ELEMENTS = 24  # elements drawn per pattern at most; a budget that small cells never fill
+
+
+def pattern_kinds() -> tuple[str, ...]:
+    """Names accepted by random_pattern_of_kind ("mixture" draws elements of the other kinds)."""
+    return _KINDS
+
+
+def ellipse_points(
+    centre: tuple[float, float], radii: tuple[float, float], angle: float = 0.0,
+    start: float = 0.0, stop: float = 2 * np.pi,
+) -> np.ndarray:
+    """Points (m, 2) of (row, col) along a rotated elliptic arc, about one per cell."""
+    n = max(8, int(np.ceil(abs(stop - start) * max(radii))) + 1)
+    t = np.linspace(start, stop, n)
+    y, x = radii[0] * np.sin(t), radii[1] * np.cos(t)
+    ca, sa = np.cos(angle), np.sin(angle)
+    return np.stack([centre[0] + ca * y + sa * x, centre[1] - sa * y + ca * x], axis=1)
+
+
+# Each element draws into ``mask`` in place, sized to roughly ``budget`` more cells.
+Element = Callable[[np.random.Generator, np.ndarray, int], None]
+
+
+def _anywhere(rng: np.random.Generator, mask: np.ndarray) -> tuple[float, float]:
+    h, w = mask.shape
+    return float(rng.uniform(0, h - 1)), float(rng.uniform(0, w - 1))
+
+
+def _points(rng: np.random.Generator, mask: np.ndarray, budget: int) -> None:
+    h, w = mask.shape
+    mode = rng.integers(3)
+    if mode == 0:  # uniform scatter
+        r, c = rng.integers(0, h, budget), rng.integers(0, w, budget)
+    elif mode == 1:  # gaussian clusters
+        k = int(rng.integers(1, 5))
+        centres = rng.uniform([0, 0], [h - 1, w - 1], size=(k, 2))
+        sigma = rng.uniform(1.0, max(1.5, min(h, w) / 6), size=(k, 1))
+        pick = rng.integers(0, k, budget)
+        pts = np.rint(centres[pick] + rng.normal(size=(budget, 2)) * sigma[pick]).astype(np.int64)
+        r, c = np.clip(pts[:, 0], 0, h - 1), np.clip(pts[:, 1], 0, w - 1)
+    else:  # a random subset of a lattice, like a dotted pattern
+        step = int(rng.integers(2, 5))
+        rr, cc = np.mgrid[rng.integers(step):h:step, rng.integers(step):w:step]
+        idx = rng.permutation(rr.size)[:budget]
+        r, c = rr.ravel()[idx], cc.ravel()[idx]
+    mask[r, c] = True
+
+
+def _thickness(rng: np.random.Generator) -> int:
+    return 1 if rng.random() < 0.7 else 2
+
+
+def _strokes(rng: np.random.Generator, mask: np.ndarray, budget: int) -> None:
+    h, w = mask.shape
+    t = _thickness(rng)
+    length = max(2.0, min(budget / t, rng.uniform(0.2, 1.0) * max(h, w)))
+    start = np.array(_anywhere(rng, mask))
+    mode = rng.integers(3)
+    if mode == 0:  # straight line
+        a = rng.uniform(0, 2 * np.pi)
+        pts = np.stack([start, start + length * np.array([np.sin(a), np.cos(a)])])
+    elif mode == 1:  # polyline: a random walk of a few segments
+        k = int(rng.integers(2, 6))
+        ang = rng.uniform(0, 2 * np.pi) + np.cumsum(rng.normal(0, 1.2, k))
+        seg = (length / k) * np.stack([np.sin(ang), np.cos(ang)], axis=1)
+        pts = np.vstack([start, start + np.cumsum(seg, axis=0)])
+    else:  # circular arc
+        rad = rng.uniform(2.0, max(2.5, max(h, w) / 2))
+        a0 = rng.uniform(0, 2 * np.pi)
+        span = min(length / rad, 2 * np.pi)
+        pts = ellipse_points((start[0], start[1]), (rad, rad), 0.0, a0, a0 + span)
+    draw_polyline(mask, pts, t)
+
+
+def _blobs(rng: np.random.Generator, mask: np.ndarray, budget: int) -> None:
+    h, w = mask.shape
+    cr, cc = _anywhere(rng, mask)
+    area = max(4.0, budget * rng.uniform(0.3, 1.0))
+    q = rng.uniform(0.3, 1.0)  # aspect ratio
+    angle = rng.uniform(0, np.pi)
+    mode = rng.integers(5)
+    if mode in (0, 1):  # filled ellipse / rectangle, both rotated
+        a = min(np.sqrt(area / (np.pi * q)), max(h, w) / 2)
+        b = max(0.7, q * a)
+        rr, cc_ = np.mgrid[0:h, 0:w]
+        y, x = rr - cr, cc_ - cc
+        u = np.cos(angle) * y + np.sin(angle) * x
+        v = -np.sin(angle) * y + np.cos(angle) * x
+        if mode == 0:
+            mask |= (u / a) ** 2 + (v / b) ** 2 <= 1.0
+        else:
+            mask |= (np.abs(u) <= a * 0.9) & (np.abs(v) <= b * 0.9)
+    elif mode == 2:  # outlined ellipse: the budget buys perimeter instead of area
+        t = _thickness(rng)
+        a = min(max(1.5, area / t / (np.pi * (1 + q))), max(h, w) / 2)
+        draw_polyline(mask, ellipse_points((cr, cc), (a, max(1.0, q * a)), angle), t, closed=True)
+    elif mode == 3:  # outlined rectangle
+        t = _thickness(rng)
+        a = min(max(1.5, area / t / (2 * (1 + q))), max(h, w) / 2)
+        corners = np.array([[-1, -1], [-1, 1], [1, 1], [1, -1]]) * [max(1.0, q * a), a]
+        draw_polyline(mask, corners + [cr, cc], t, closed=True)
+    else:  # random-walk blob, optionally thickened
+        n = max(2, int(area * rng.uniform(0.5, 1.0)))
+        steps = np.array([[0, 1], [0, -1], [1, 0], [-1, 0]])[rng.integers(0, 4, n)]
+        walk = np.cumsum(steps, axis=0) + np.array([int(cr), int(cc)])
+        walk = np.clip(walk, 0, [h - 1, w - 1])  # a wall reflects nothing; the walk just slides
+        mask[walk[:, 0], walk[:, 1]] = True
+        if rng.random() < 0.5:
+            draw_segments(mask, np.stack([walk, walk + [0, 1]], axis=1), 1)
+
+
+def _glyphs(rng: np.random.Generator, mask: np.ndarray, budget: int) -> None:
+    h, w = mask.shape
+    max_scale = min((h - 1) / (FONT_HEIGHT - 1), (w - 1) / (FONT_WIDTH - 1))
+    if max_scale < 1.0:  # grid too small for a glyph
+        _strokes(rng, mask, budget)
+        return
+    ch = VISIBLE_CHARS[rng.integers(len(VISIBLE_CHARS))]
+    t = _thickness(rng)
+    # A glyph costs about (pixels x scale x thickness) cells; stay near the budget.
+    scale_for_budget = budget / (1.2 * max(1, int(glyph(ch).sum())) * t)
+    scale = rng.uniform(1.0, max(1.0, min(max_scale, scale_for_budget)))
+    if scale < 2 * t:  # strokes must stay thinner than the gaps between them
+        t = 1
+    top = rng.uniform(0, (h - 1) - (FONT_HEIGHT - 1) * scale)
+    left = rng.uniform(0, (w - 1) - (FONT_WIDTH - 1) * scale)
+    draw_text(mask, ch, top, left, scale, t)
+
+
+_ELEMENTS: dict[str, Element] = {
+    "points": _points, "strokes": _strokes, "blobs": _blobs, "glyphs": _glyphs,
+}
+
+
+def _fit_count(
+    rng: np.random.Generator, mask: np.ndarray, min_goals: int, max_goals: int
+) -> np.ndarray:
+    """Randomly drop cells above max_goals, or add scattered cells below min_goals."""
+    flat = mask.ravel().copy()
+    on = np.flatnonzero(flat)
+    if on.size > max_goals:
+        flat[rng.choice(on, on.size - max_goals, replace=False)] = False
+    elif on.size < min_goals:
+        off = np.flatnonzero(~flat)
+        flat[rng.choice(off, min_goals - on.size, replace=False)] = True
+    return flat.reshape(mask.shape)
+
+
+def random_pattern_of_kind(
+    rng: np.random.Generator, kind: str, height: int, width: int, max_goals: int,
+    min_goals: int = 1,
+) -> np.ndarray:
+    """Bool (H, W) random pattern of one kind with between min_goals and max_goals goals."""
+    if kind not in _KINDS:
+        raise ValueError(f"unknown pattern kind {kind!r}; known kinds: {', '.join(_KINDS)}")
+    if height < 1 or width < 1:
+        raise ValueError(f"grid {height}x{width} must be at least 1x1")
+    if not 1 <= min_goals <= max_goals:
+        raise ValueError(f"need 1 <= min_goals <= max_goals, got {min_goals}, {max_goals}")
+    max_goals = min(max_goals, height * width)
+    min_goals = min(min_goals, max_goals)
+    target = int(rng.integers(min_goals, max_goals + 1))
+    mask = np.zeros((height, width), dtype=bool)
+    choices = list(_ELEMENTS.values()) if kind == "mixture" else [_ELEMENTS[kind]]
+    # A mixture splits the budget over its first few elements so no single one takes it all.
+    parts = int(rng.integers(2, 5)) if kind == "mixture" else 1
+    for i in range(_MAX_ELEMENTS):
+        have = int(mask.sum())
+        if have >= target:
+            break
+        budget = -(-(target - have) // max(1, parts - i))
+        choices[rng.integers(len(choices))](rng, mask, budget)
+    return _fit_count(rng, mask, min_goals, max_goals)
+
+
+def random_pattern(
+    rng: np.random.Generator, height: int, width: int, max_goals: int, min_goals: int = 1
+) -> np.ndarray:
+    """Bool (H, W) training pattern of a random kind; a fresh draw every call."""
+    kind = _KINDS[rng.integers(len(_KINDS))]
+    return random_pattern_of_kind(rng, kind, height, width, max_goals, min_goals)

@@ -1,0 +1,101 @@
+"""Domain-randomised training patterns: variety, goal-count bounds, kinds, placement."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import mapf.world.patterns as patterns
+from mapf.world.patterns import pattern_kinds, random_pattern, random_pattern_of_kind
+
+
+def _neighbour_fraction(m: np.ndarray) -> float:
+    """Fraction of goal cells with a 4-neighbour goal: ~0 for scattered points, ~1 for blobs."""
+    p = np.pad(m, 1)
+    nb = p[:-2, 1:-1] | p[2:, 1:-1] | p[1:-1, :-2] | p[1:-1, 2:]
+    return float((m & nb).sum() / m.sum())
+
+
+def test_kinds() -> None:
+    assert set(pattern_kinds()) >= {"points", "strokes", "blobs", "glyphs", "mixture"}
+
+
+def test_varies_between_seeds_and_repeats_within_one() -> None:
+    masks = [random_pattern(np.random.default_rng(s), 24, 24, 80) for s in range(12)]
+    assert len({m.tobytes() for m in masks}) == 12
+    again = random_pattern(np.random.default_rng(3), 24, 24, 80)
+    assert np.array_equal(again, masks[3])
+    rng = np.random.default_rng(0)  # one generator, successive episodes differ too
+    assert not np.array_equal(random_pattern(rng, 24, 24, 80), random_pattern(rng, 24, 24, 80))
+
+
+def test_goal_count_bounds_over_many_seeds_and_sizes() -> None:
+    rng = np.random.default_rng(123)
+    for i in range(300):
+        h, w = int(rng.integers(4, 49)), int(rng.integers(4, 49))
+        lo = int(rng.integers(1, 30))
+        hi = lo + int(rng.integers(0, 120))
+        kind = pattern_kinds()[i % len(pattern_kinds())]
+        m = random_pattern_of_kind(rng, kind, h, w, hi, lo)
+        assert m.shape == (h, w) and m.dtype == bool
+        assert min(lo, h * w) <= m.sum() <= min(hi, h * w), (kind, h, w, lo, hi)
+
+
+def test_exact_and_tiny_budgets() -> None:
+    for s in range(30):
+        rng = np.random.default_rng(s)
+        assert random_pattern(rng, 16, 16, 1).sum() == 1  # never 0 goals
+        assert random_pattern(rng, 20, 20, 50, 50).sum() == 50
+        assert random_pattern(rng, 3, 3, 100).sum() <= 9
+
+
+def test_all_kinds_are_drawn(monkeypatch: pytest.MonkeyPatch) -> None:
+    seen: list[str] = []
+    real = patterns.random_pattern_of_kind
+
+    def spy(rng: np.random.Generator, kind: str, *args: int) -> np.ndarray:
+        seen.append(kind)
+        return real(rng, kind, *args)
+
+    monkeypatch.setattr(patterns, "random_pattern_of_kind", spy)
+    rng = np.random.default_rng(7)
+    for _ in range(60):
+        patterns.random_pattern(rng, 24, 24, 60)
+    assert set(seen) == set(pattern_kinds())
+
+
+def test_kinds_look_different() -> None:
+    def mean_nb(kind: str) -> float:
+        rng = np.random.default_rng(5)
+        masks = [random_pattern_of_kind(rng, kind, 32, 32, 150, 60) for _ in range(25)]
+        return float(np.mean([_neighbour_fraction(m) for m in masks]))
+
+    points, strokes, blobs = mean_nb("points"), mean_nb("strokes"), mean_nb("blobs")
+    assert points < 0.6 < strokes
+    assert points < blobs
+
+
+def test_held_out_seed_gives_new_patterns_of_the_kind() -> None:
+    def draw(seed: int) -> bytes:
+        return random_pattern_of_kind(np.random.default_rng(seed), "glyphs", 24, 24, 80).tobytes()
+
+    train = {draw(s) for s in range(20)}
+    held = {draw(10_000 + s) for s in range(20)}
+    assert not train & held
+
+
+def test_patterns_are_placed_anywhere() -> None:
+    rng = np.random.default_rng(11)
+    centroids = np.array([np.argwhere(random_pattern(rng, 40, 40, 30, 5)).mean(axis=0)
+                          for _ in range(80)])
+    assert (centroids < 12).any(axis=0).all() and (centroids > 28).any(axis=0).all()
+
+
+def test_bad_arguments() -> None:
+    rng = np.random.default_rng(0)
+    with pytest.raises(ValueError, match="kind"):
+        random_pattern_of_kind(rng, "spirals", 10, 10, 5)
+    with pytest.raises(ValueError):
+        random_pattern(rng, 10, 10, 5, min_goals=0)
+    with pytest.raises(ValueError):
+        random_pattern(rng, 10, 10, 5, min_goals=6)
