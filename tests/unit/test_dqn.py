@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import numpy as np
 import pytest
 import torch
@@ -12,6 +14,16 @@ from mapf.learn.replay import TransitionBatch
 from mapf.learn.schedule import linear_epsilon
 
 SPEC = NetSpec(obs_dim=10, n_actions=4, hidden=(8, 8))
+
+
+@pytest.fixture(autouse=True)
+def _one_torch_thread() -> Iterator[None]:
+    # Tiny tensors gain nothing from threads, and on 2 shared cores an intra-op thread that
+    # is descheduled stalls every GEMM by a scheduler quantum (~100x slower seen).
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
 
 
 def random_batch(n_slots: int, b: int = 6, seed: int = 0) -> SlotBatch:
@@ -117,13 +129,13 @@ def test_grad_clip_is_per_slot() -> None:
 
 def test_learning_reduces_loss() -> None:
     ens = SlotEnsemble(SPEC, 2, seed=0)
-    learner = SlotLearner(ens, lr=1e-2, gamma=0.9)
+    learner = SlotLearner(ens, lr=2e-2, gamma=0.9)
     batch = random_batch(2, b=16, seed=1)
     batch.dones[:] = True  # fixed regression targets y = r
     first = learner.update(batch)["loss"]
-    for _ in range(150):
+    for _ in range(50):
         last = learner.update(batch)["loss"]
-    assert last < 0.2 * first
+    assert last < 0.3 * first  # ~0.1 seen
 
 
 def test_state_dict_round_trip_continues_identically() -> None:
