@@ -1,0 +1,275 @@
+"""The grid world: simultaneous moves, permanent commits on own-team goals, windowed views."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from mapf.world.moves import parse_layout, place_agents, resolve_moves
+from mapf.world.observe import ObsBuilder
+
+N_ACTIONS = 5
+STAY, UP, DOWN, LEFT, RIGHT = 0, 1, 2, 3, 4
+ACTION_DELTAS = np.array([[0, 0], [-1, 0], [1, 0], [0, -1], [0, 1]], dtype=np.int64)
+# one-hot last action (5), last reward (1), row/(H-1), col/(W-1), goals-in-view/(V*V)
+N_FEATURES = 9
+ACTION_DELTAS.flags.writeable = False
+
+
+def n_channels(n_teams: int) -> int:
+    """Spatial channels per frame: walls, own agents, own goals, other teams, other goals."""
+    return 3 if n_teams == 1 else 3 + n_teams
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """Static world parameters; the grid size comes from each episode's goal array."""
+
+    k: int = 4  # view radius; view side V = 2k+1
+    n_teams: int = 1
+    max_steps: int = 200
+    commit_reward: float = 10.0
+    step_penalty: float = 0.05  # reward is -step_penalty per step before commit, 0 after
+
+    def __post_init__(self) -> None:
+        if self.k < 0 or self.n_teams < 1 or self.max_steps < 1:
+            raise ValueError(f"need k >= 0, n_teams >= 1, max_steps >= 1: {self}")
+
+
+@dataclass
+class Observation:
+    """Every agent's view: spatial frames t-1 and t, and the feature vector."""
+
+    spatial: np.ndarray  # bool (n, 2, C, V, V); [:, 0] = frame t-1, [:, 1] = frame t
+    features: np.ndarray  # float32 (n, N_FEATURES)
+
+
+@dataclass
+class StepResult:
+    """What one step produced, for all n agents."""
+
+    obs: Observation
+    rewards: np.ndarray  # float32 (n,)
+    committed: np.ndarray  # bool (n,): committed at or before this step
+    newly_committed: np.ndarray  # bool (n,)
+    done: bool
+    truncated: bool  # done only because t >= max_steps
+    collisions: int  # moves blocked this step (lost a contest, swap, target occupied/wall)
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    view = a.view()
+    view.flags.writeable = False
+    return view
+
+
+class GridWorld:
+    """Vectorised multi-agent grid: `reset` starts an episode, `step` moves all agents at once."""
+
+    def __init__(self, config: WorldConfig, seed: int | None = None) -> None:
+        self.config = config
+        self.rng = np.random.default_rng(seed)
+        self.height = 0
+        self.width = 0
+        self.n_agents = 0
+        self.t = 0
+        self._k = config.k
+        self._side = 2 * config.k + 1
+        self._n_channels = n_channels(config.n_teams)
+        self._pad = max(config.k, 1)  # >= 1 so every move target lies inside the padded grid
+        self._ready = False
+        # Empty state until the first reset, so the read-only views work from the start.
+        self._pos = np.zeros((0, 2), dtype=np.int64)
+        self._teams = np.zeros(0, dtype=np.int64)
+        self._committed = np.zeros(0, dtype=bool)
+        self._goal_team = np.full((0, 0), -1, dtype=np.int64)
+        self._obstacles = np.zeros((0, 0), dtype=bool)
+        self._covered_pad = np.zeros((0, 0), dtype=bool)
+        self._team_goals = np.zeros(config.n_teams, dtype=np.int64)
+        self._n_goals = 0
+        self._n_covered = 0
+
+    @property
+    def obs_dim(self) -> int:
+        """Length of the flat network input: both frames' bits, then the features."""
+        return 2 * self._n_channels * self._side * self._side + N_FEATURES
+
+    # ----------------------------------------------------------------------------- episode
+    def reset(
+        self,
+        goals: np.ndarray,
+        n_agents: int | Sequence[int] | None = None,
+        obstacles: np.ndarray | None = None,
+        *,
+        positions: np.ndarray | None = None,
+    ) -> Observation:
+        """Start an episode on `goals` (int team grid or bool mask = team 0), agents at random.
+
+        `n_agents` is per team: an int gives every team that many, a sequence one count per team,
+        None one agent per goal of that team. `positions` (int (n, 2), agents ordered by team)
+        replaces the random placement, for scripted scenarios and tests. Raises ValueError on
+        inconsistent input.
+        """
+        n_teams = self.config.n_teams
+        goal_team, blocked, counts = parse_layout(goals, n_agents, obstacles, n_teams)
+        h, w = goal_team.shape
+        n = int(counts.sum())
+        self.height, self.width, self.n_agents, self.t = h, w, n, 0
+        pad = self._pad
+        hp, wp = h + 2 * pad, w + 2 * pad
+        self._wp = wp
+        self._obstacles = blocked.copy()
+        self._goal_team = goal_team
+        self._teams = np.repeat(np.arange(n_teams, dtype=np.int64), counts)
+        start = place_agents(blocked, n, positions, self.rng)
+        self._pos = np.stack(np.divmod(start, w), axis=1).astype(np.int64)
+        self._cells = (self._pos[:, 0] + pad) * wp + (self._pos[:, 1] + pad)
+
+        walls = np.ones((hp, wp), dtype=bool)  # outside the grid is wall
+        walls[pad : pad + h, pad : pad + w] = blocked
+        self._walls_flat = walls.reshape(-1)
+        goal_pad = np.full((hp, wp), -1, dtype=np.int64)
+        goal_pad[pad : pad + h, pad : pad + w] = goal_team
+        self._goal_flat = goal_pad.reshape(-1)
+        self._covered_pad = np.zeros((hp, wp), dtype=bool)
+        self._covered_flat = self._covered_pad.reshape(-1)
+        self._n_goals = int((goal_team >= 0).sum())
+        self._team_goals = np.bincount(goal_team[goal_team >= 0], minlength=n_teams)
+        self._n_covered = 0
+        self._occ = np.full(hp * wp, -1, dtype=np.int64)
+        self._occ[self._cells] = np.arange(n)
+        self._claim = np.empty(hp * wp, dtype=np.int64)
+        self._dflat = np.array([0, -wp, wp, -1, 1], dtype=np.int64)  # ACTION_DELTAS, flattened
+
+        self._obs = ObsBuilder(self._k, pad, n_teams, walls, goal_pad)
+        self._obs.place_agents(self._cells, self._teams)
+        self._committed = np.zeros(n, dtype=bool)
+        self._last_action = np.full(n, STAY, dtype=np.int64)
+        self._last_reward = np.zeros(n, dtype=np.float32)
+        self._rows = np.arange(n)
+        self._cur = self._frame()
+        self._prev = self._cur  # at reset frame t-1 = frame t; frames are never mutated in place
+        self._ready = True
+        return self.observe()
+
+    def step(self, actions: np.ndarray) -> StepResult:
+        """Move every uncommitted agent at once, commit those on their own goal, observe."""
+        if not self._ready:
+            raise RuntimeError("call reset() before step()")
+        n = self.n_agents
+        act = np.asarray(actions)
+        if act.shape != (n,) or (n and not np.issubdtype(act.dtype, np.integer)):
+            raise ValueError(f"actions must be int ({n},), got {act.dtype} {act.shape}")
+        if n and (act.min() < 0 or act.max() >= N_ACTIONS):
+            raise ValueError(f"actions must lie in [0, {N_ACTIONS})")
+        cfg = self.config
+        was = self._committed
+        act = np.where(was, STAY, act).astype(np.int64)  # committed agents never move
+        cells = self._cells
+        target = cells + self._dflat[act]
+        target = np.where(self._walls_flat[target], cells, target)  # walls and obstacles: stay
+        moving = resolve_moves(cells, target, self._occ, self._claim, self.rng)
+        collisions = int(np.count_nonzero((act != STAY) & ~moving))
+        movers = np.flatnonzero(moving)
+        if movers.size:
+            old, new = cells[movers], target[movers]
+            self._occ[old] = -1
+            self._occ[new] = movers
+            cells[movers] = new
+            self._pos[movers] += ACTION_DELTAS[act[movers]]
+            self._obs.move_agents(old, new, self._teams[movers])
+
+        # Commit: uncommitted agents on an uncovered goal of their own team. Two agents never
+        # share a cell, so each goal is claimed at most once.
+        newly = ~was & (self._goal_flat[cells] == self._teams) & ~self._covered_flat[cells]
+        rewards = np.where(was, np.float32(0), np.float32(-cfg.step_penalty)).astype(np.float32)
+        fresh = np.flatnonzero(newly)
+        committed = was
+        if fresh.size:
+            committed = was | newly
+            self._covered_flat[cells[fresh]] = True
+            self._n_covered += int(fresh.size)
+            rewards[fresh] = cfg.commit_reward
+            self._obs.cover_goals(cells[fresh], self._teams[fresh])
+        self._committed = committed
+        self.t += 1
+        self._last_action = act
+        self._last_reward = rewards
+        self._prev, self._cur = self._cur, self._frame()
+
+        finished = self._n_covered == self._n_goals or bool(committed.all())
+        timeout = self.t >= cfg.max_steps
+        return StepResult(
+            obs=self.observe(),
+            rewards=rewards.copy(),
+            committed=committed.copy(),
+            newly_committed=newly,
+            done=finished or timeout,
+            truncated=timeout and not finished,
+            collisions=collisions,
+        )
+
+    # ----------------------------------------------------------------------------- observation
+    def _frame(self) -> np.ndarray:
+        return self._obs.frames(self._cells, self._teams)
+
+    def observe(self) -> Observation:
+        """The current observation of every agent (committed ones too); changes no state."""
+        if not self._ready:
+            raise RuntimeError("call reset() before observe()")
+        n, c, v = self.n_agents, self._n_channels, self._side
+        spatial = np.empty((n, 2, c, v, v), dtype=bool)
+        spatial[:, 0] = self._prev
+        spatial[:, 1] = self._cur
+        feats = np.zeros((n, N_FEATURES), dtype=np.float32)
+        feats[self._rows, self._last_action] = 1.0
+        feats[:, 5] = self._last_reward
+        feats[:, 6] = self._pos[:, 0] / max(self.height - 1, 1)
+        feats[:, 7] = self._pos[:, 1] / max(self.width - 1, 1)
+        feats[:, 8] = self._obs.goals_in_view(self._cells, self._teams) / float(v * v)
+        return Observation(spatial=spatial, features=feats)
+
+    # ----------------------------------------------------------------------------- read-only state
+    @property
+    def positions(self) -> np.ndarray:
+        """int64 (n, 2): (row, col) of every agent."""
+        return _read_only(self._pos)
+
+    @property
+    def teams(self) -> np.ndarray:
+        """int64 (n,): each agent's team."""
+        return _read_only(self._teams)
+
+    @property
+    def committed(self) -> np.ndarray:
+        """bool (n,): agents that have committed (terminal)."""
+        return _read_only(self._committed)
+
+    @property
+    def goal_team(self) -> np.ndarray:
+        """int64 (H, W): goal team per cell, -1 = none."""
+        return _read_only(self._goal_team)
+
+    @property
+    def covered(self) -> np.ndarray:
+        """bool (H, W): goals covered for good."""
+        p = self._pad
+        return _read_only(self._covered_pad[p : p + self.height, p : p + self.width])
+
+    @property
+    def obstacles(self) -> np.ndarray:
+        """bool (H, W): obstacle cells."""
+        return _read_only(self._obstacles)
+
+    def completion(self) -> float:
+        """Covered goals / all goals (all teams); 1.0 when there are no goals."""
+        return self._n_covered / self._n_goals if self._n_goals else 1.0
+
+    def team_completion(self) -> np.ndarray:
+        """float64 (T,): covered / goals per team; 1.0 for a team without goals."""
+        t = self.config.n_teams
+        covered = np.bincount(self._goal_team[self.covered], minlength=t)
+        total = self._team_goals
+        return np.where(total > 0, covered / np.maximum(total, 1), 1.0)
