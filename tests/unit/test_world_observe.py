@@ -207,7 +207,7 @@ def test_goals_in_view_counts_own_team_only() -> None:
     assert obs.features[:, 8].tolist() == pytest.approx([1 / 9, 1 / 9])
 
 
-@pytest.mark.parametrize(("n_teams", "k"), [(1, 2), (2, 1), (3, 3)])
+@pytest.mark.parametrize(("n_teams", "k"), [(1, 2), (2, 1), (3, 3), (6, 1), (1, 0)])
 def test_matches_reference_over_random_episodes(n_teams: int, k: int) -> None:
     rng = np.random.default_rng(n_teams * 10 + k)
     h, wd = 9, 12
