@@ -5,35 +5,21 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mapf.world.grid import (
-    ACTION_DELTAS,
-    DOWN,
-    LEFT,
-    N_ACTIONS,
-    RIGHT,
-    STAY,
-    UP,
-    GridWorld,
-    WorldConfig,
-    n_channels,
-)
+from mapf.world import grid
+from mapf.world.grid import ACTION_DELTAS, DOWN, LEFT, RIGHT, STAY, UP, GridWorld, WorldConfig
+
+Cells = list[tuple[int, int]]
 
 
 def world(
-    shape: tuple[int, int],
-    agents: list[tuple[int, int]],
-    goals: list[tuple[int, int]] = (),  # type: ignore[assignment]
-    obstacles: list[tuple[int, int]] = (),  # type: ignore[assignment]
-    seed: int = 0,
-    **cfg: float,
+    shape: tuple[int, int], agents: Cells, goals: Cells = [], obstacles: Cells = [],  # noqa: B006
+    seed: int = 0, **cfg: float,
 ) -> GridWorld:
     """A single-team world with agents at `agents` (in order) and goals at `goals`."""
     g = np.zeros(shape, dtype=bool)
-    for cell in goals:
-        g[cell] = True
     obs = np.zeros(shape, dtype=bool)
-    for cell in obstacles:
-        obs[cell] = True
+    g[tuple(np.array(goals, dtype=int).reshape(-1, 2).T)] = True
+    obs[tuple(np.array(obstacles, dtype=int).reshape(-1, 2).T)] = True
     w = GridWorld(WorldConfig(k=1, **cfg), seed=seed)  # type: ignore[arg-type]
     w.reset(g, n_agents=len(agents), obstacles=obs, positions=np.array(agents).reshape(-1, 2))
     return w
@@ -44,9 +30,9 @@ def act(*a: int) -> np.ndarray:
 
 
 def test_constants_match_contract() -> None:
-    assert (N_ACTIONS, STAY, UP, DOWN, LEFT, RIGHT) == (5, 0, 1, 2, 3, 4)
+    assert (grid.N_ACTIONS, STAY, UP, DOWN, LEFT, RIGHT) == (5, 0, 1, 2, 3, 4)
     assert ACTION_DELTAS.tolist() == [[0, 0], [-1, 0], [1, 0], [0, -1], [0, 1]]
-    assert [n_channels(t) for t in (1, 2, 3)] == [3, 5, 6]
+    assert [grid.n_channels(t) for t in (1, 2, 3)] == [3, 5, 6] and grid.N_FEATURES == 9
 
 
 def test_single_moves_follow_deltas() -> None:
@@ -68,24 +54,39 @@ def test_border_blocks(start: tuple[int, int], a: int) -> None:
     assert r.collisions == 1
 
 
-def test_obstacle_blocks_and_blocks_followers() -> None:
-    w = world((3, 4), [(1, 0), (1, 1)], obstacles=[(1, 2)])
-    r = w.step(act(RIGHT, RIGHT))  # B walks into the obstacle, A into B
-    assert w.positions.tolist() == [[1, 0], [1, 1]]
-    assert r.collisions == 2
+R, L, D, U, S = RIGHT, LEFT, DOWN, UP, STAY
 
 
-def test_swap_is_refused() -> None:
-    w = world((1, 4), [(0, 1), (0, 2)])
-    r = w.step(act(RIGHT, LEFT))
-    assert w.positions.tolist() == [[0, 1], [0, 2]]
-    assert r.collisions == 2
-
-
-def test_swap_refusal_blocks_chain_behind_it() -> None:
-    w = world((1, 5), [(0, 0), (0, 1), (0, 2)])
-    w.step(act(RIGHT, RIGHT, LEFT))  # 1 and 2 swap -> stay; 0 follows 1 -> stays too
-    assert w.positions.tolist() == [[0, 0], [0, 1], [0, 2]]
+@pytest.mark.parametrize(
+    ("shape", "agents", "actions", "after", "collisions"),
+    [
+        # obstacle at (1, 2) blocks agent 1, and agent 0 that follows it
+        ((3, 4), [(1, 0), (1, 1)], (R, R), [(1, 0), (1, 1)], 2),
+        # swap refused, both stay
+        ((1, 4), [(0, 1), (0, 2)], (R, L), [(0, 1), (0, 2)], 2),
+        # refused swap blocks the follower behind it
+        ((1, 5), [(0, 0), (0, 1), (0, 2)], (R, R, L), [(0, 0), (0, 1), (0, 2)], 3),
+        # a chain following into vacated cells moves as one
+        ((1, 6), [(0, 0), (0, 1), (0, 2), (0, 3)], (R, R, R, R),
+         [(0, 1), (0, 2), (0, 3), (0, 4)], 0),
+        # a chain into a staying agent fails all the way back
+        ((1, 6), [(0, 0), (0, 1), (0, 2), (0, 3)], (R, R, R, S),
+         [(0, 0), (0, 1), (0, 2), (0, 3)], 3),
+        # a chain whose head walks into the border fails entirely
+        ((1, 4), [(0, 0), (0, 1), (0, 2), (0, 3)], (R, R, R, R),
+         [(0, 0), (0, 1), (0, 2), (0, 3)], 4),
+        # a clockwise rotation of four agents all move
+        ((2, 2), [(0, 0), (0, 1), (1, 1), (1, 0)], (R, D, L, U),
+         [(0, 1), (1, 1), (1, 0), (0, 0)], 0),
+    ],
+)
+def test_conflict_cases(
+    shape: tuple[int, int], agents: Cells, actions: tuple[int, ...], after: Cells, collisions: int
+) -> None:
+    w = world(shape, agents, obstacles=[(1, 2)] if shape == (3, 4) else [])
+    r = w.step(act(*actions))
+    assert w.positions.tolist() == [list(p) for p in after]
+    assert r.collisions == collisions
 
 
 def test_contested_cell_goes_to_exactly_one_and_either_can_win() -> None:
@@ -109,27 +110,6 @@ def test_contest_is_reproducible_for_a_seed() -> None:
     assert runs[0] == runs[1]
 
 
-def test_chain_following_into_vacated_cell() -> None:
-    w = world((1, 6), [(0, 0), (0, 1), (0, 2), (0, 3)])
-    r = w.step(act(RIGHT, RIGHT, RIGHT, RIGHT))
-    assert w.positions.tolist() == [[0, 1], [0, 2], [0, 3], [0, 4]]
-    assert r.collisions == 0
-
-
-def test_chain_into_staying_agent_fails_all_the_way_back() -> None:
-    w = world((1, 6), [(0, 0), (0, 1), (0, 2), (0, 3)])
-    r = w.step(act(RIGHT, RIGHT, RIGHT, STAY))
-    assert w.positions.tolist() == [[0, 0], [0, 1], [0, 2], [0, 3]]
-    assert r.collisions == 3
-
-
-def test_chain_head_at_wall_blocks_everyone() -> None:
-    w = world((1, 4), [(0, 0), (0, 1), (0, 2), (0, 3)])
-    r = w.step(act(RIGHT, RIGHT, RIGHT, RIGHT))
-    assert w.positions.tolist() == [[0, 0], [0, 1], [0, 2], [0, 3]]
-    assert r.collisions == 4
-
-
 def test_chain_behind_contest_loser_stays() -> None:
     # 0 -> (1,1) and 1 -> (1,1) contest; 2 follows 1. If 1 loses, 2 must stay as well.
     outcomes = set()
@@ -145,13 +125,6 @@ def test_chain_behind_contest_loser_stays() -> None:
     assert outcomes == {True, False}
 
 
-def test_rotation_cycle_of_four_moves() -> None:
-    w = world((2, 2), [(0, 0), (0, 1), (1, 1), (1, 0)])
-    r = w.step(act(RIGHT, DOWN, LEFT, UP))  # clockwise rotation
-    assert w.positions.tolist() == [[0, 1], [1, 1], [1, 0], [0, 0]]
-    assert r.collisions == 0
-
-
 def test_no_two_agents_share_a_cell_random_property() -> None:
     for seed in range(6):
         rng = np.random.default_rng(seed)
@@ -164,7 +137,7 @@ def test_no_two_agents_share_a_cell_random_property() -> None:
         for _ in range(150):
             before = w.positions.copy()
             was = w.committed.copy()
-            a = rng.integers(0, N_ACTIONS, size=n)
+            a = rng.integers(0, grid.N_ACTIONS, size=n)
             r = w.step(a)
             pos = w.positions
             flat = pos[:, 0] * wd + pos[:, 1]
