@@ -56,7 +56,7 @@ class RunDir:
         self.path.mkdir(parents=True, exist_ok=True)
         settings = {"config": config.model_dump(mode="json"), **(extra or {})}
         write_json_atomic(self.path / SETTINGS, settings)
-        self._metrics = open(self.path / METRICS, "a", buffering=1)
+        self._metrics = open(self.path / METRICS, "a", buffering=1)  # noqa: SIM115 (held open)
         self._tb: Any = None
         try:
             from tensorboardX import SummaryWriter

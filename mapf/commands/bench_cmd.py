@@ -1,4 +1,4 @@
-"""`mapf bench …`: benchmarks whose last printed line is one JSON object (with `ratio` vs a baseline)."""
+"""`mapf bench …`: benchmarks whose last line is one JSON object (`ratio` vs a baseline)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""`mapf eval`: drive any number of bodies zero-shot on any pattern; report completion and success."""
+"""`mapf eval`: drive any number of bodies zero-shot on any pattern; report completion."""
 
 from __future__ import annotations
 
@@ -49,7 +49,7 @@ def _resolve(args: argparse.Namespace) -> tuple[TrainConfig | None, Any, int, in
     target = None
     if args.policy == "learned":
         if args.run_dir is None:
-            raise ValueError("--policy learned needs RUN_DIR (or choose --policy random|greedy|oracle)")
+            raise ValueError("--policy learned needs RUN_DIR (or --policy random|greedy|oracle)")
         flat, spec, _ = load_target(args.run_dir)
         target = (flat, spec)
     if cfg is None and (args.size is None or args.k is None):
@@ -87,7 +87,8 @@ def run(args: argparse.Namespace) -> int:
     plot = args.plot or (args.json.with_suffix(".png") if args.json else None)
     if plot is not None:
         write_plot({args.policy: results}, steps, plot, f"{pattern.label} {size}x{size}")
-    print(f"{args.policy} on {pattern.label} {size}x{size}: completion {summary['completion']:.3f}, "
+    print(f"{args.policy} on {pattern.label} {size}x{size}: "
+          f"completion {summary['completion']:.3f}, "
           f"success {summary['success']:.2f}, steps to 85% {summary['steps_to_85']}, "
           f"steps to 100% {summary['steps_to_100']}")
     if args.json:

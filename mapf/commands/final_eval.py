@@ -1,4 +1,4 @@
-"""The evaluation written at the end of a training run: held-out random patterns and `x`, vs random walk."""
+"""End-of-training evaluation: held-out random patterns and `x`, learned vs random walk."""
 
 from __future__ import annotations
 
@@ -28,10 +28,11 @@ def final_evaluation(run_dir: Path, target_flat: torch.Tensor, cfg: TrainConfig)
         ("x", PatternSpec(shape="x"), 5),
     ):
         curves = {}
-        for name, policy in (("learned", LearnedPolicy(target_flat, spec)), ("random_walk", RandomPolicy())):
+        policies = (("learned", LearnedPolicy(target_flat, spec)), ("random_walk", RandomPolicy()))
+        for name, policy in policies:
             gif = out / f"{label}.gif" if name == "learned" else None
-            s, results = evaluate(policy, pattern, size=size, k=cfg.k, steps=steps, episodes=episodes,
-                                  seed=0, goals_range=goals, gif=gif)
+            s, results = evaluate(policy, pattern, size=size, k=cfg.k, steps=steps,
+                                  episodes=episodes, seed=0, goals_range=goals, gif=gif)
             summary[f"{label}/{name}"] = s
             curves[name] = results
         write_plot(curves, steps, out / f"{label}_completion.png", f"{label} {size}x{size}")

@@ -37,7 +37,8 @@ class Progress:
 
     def update(self, metrics: dict[str, Any]) -> None:
         c = metrics["completion"]
-        self._completion_ema = c if self._completion_ema is None else 0.95 * self._completion_ema + 0.05 * c
+        ema = self._completion_ema
+        self._completion_ema = c if ema is None else 0.95 * ema + 0.05 * c
         shown = {**metrics, "completion": self._completion_ema}
         if self._bar is not None:
             self._bar.update(self._task, completed=metrics["episode"], info=_fmt(shown))

@@ -24,7 +24,8 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--local", action="store_true", help="in-process runner (no zenoh)")
     p.add_argument("--preset", default="small", help="tiny | small | paper (default small)")
     p.add_argument("--minutes", type=float, default=None, help="wall-clock training budget")
-    p.add_argument("--out", type=Path, default=None, help="run directory (default runs/<preset>-<time>)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="run directory (default runs/<preset>-<time>)")
     p.add_argument("--device", default="cpu", help="cpu | cuda")
     p.add_argument("--resume", type=Path, default=None, help="continue the run in this directory")
     p.add_argument("--seed", type=int, default=None)
@@ -43,7 +44,7 @@ def apply_overrides(cfg: TrainConfig, pairs: list[str], **direct: Any) -> TrainC
     for pair in pairs:
         key, sep, raw = pair.partition("=")
         if not sep or key not in TrainConfig.model_fields:
-            raise ValueError(f"--set {pair!r}: expected KEY=VALUE with KEY one of the preset fields")
+            raise ValueError(f"--set {pair!r}: expected KEY=VALUE, KEY one of the preset fields")
         try:
             updates[key] = json.loads(raw)
         except json.JSONDecodeError:
@@ -114,7 +115,8 @@ def train_loop(runner: LocalRunner, run_dir: RunDir, minutes: float | None) -> N
     # A last averaging round so evaluation uses the slots as they ended.
     runner.team.average_target(runner.team.target_version + 1)
     save(runner, run_dir)
-    print(f"stopped at episode {runner.episode}, {runner.env_steps} env steps; run in {run_dir.path}")
+    print(f"stopped at episode {runner.episode}, {runner.env_steps} env steps; "
+          f"run in {run_dir.path}")
 
 
 def save(runner: LocalRunner, run_dir: RunDir) -> None:

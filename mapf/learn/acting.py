@@ -1,4 +1,4 @@
-"""Acting and transition assembly: ε-greedy over Q-values, and (s, a) held until (r, s′, done) arrive."""
+"""Acting and transition assembly: ε-greedy, and (s, a) held until (r, s′, done) arrive."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from mapf.learn.replay import TransitionBatch
 
 
 def epsilon_greedy(q_values: torch.Tensor, eps: float, rng: np.random.Generator) -> np.ndarray:
-    """Greedy actions from (N, A) Q-values, each replaced by a uniform one with probability ε."""
+    """Greedy actions from (N, A) Q-values, each replaced by a uniform one with chance ε."""
     n, n_actions = q_values.shape
     greedy = q_values.argmax(dim=1).cpu().numpy().astype(np.int64)
     if eps <= 0.0:
@@ -19,12 +19,12 @@ def epsilon_greedy(q_values: torch.Tensor, eps: float, rng: np.random.Generator)
 
 
 def round_robin_slots(n_bodies: int, n_slots: int) -> np.ndarray:
-    """Body i is driven by slot i mod S (DESIGN §1: with more bodies than slots a slot drives several)."""
+    """Body i is driven by slot i mod S (DESIGN §1: a slot may drive several bodies)."""
     return np.arange(n_bodies, dtype=np.int64) % n_slots
 
 
 class PendingTransitions:
-    """Keeps s and a of the bodies that acted, so the next observation completes (s, a, r, s′, done)."""
+    """Keeps s and a of the bodies that acted; the next observation completes the transition."""
 
     def __init__(self) -> None:
         self.bodies = np.zeros(0, dtype=np.int64)

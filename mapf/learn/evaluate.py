@@ -1,4 +1,4 @@
-"""Evaluation on one protocol for every policy: completion over time, success, steps to 85 % / 100 %."""
+"""One evaluation protocol for every policy: completion over time, success, steps to 85/100 %."""
 
 from __future__ import annotations
 
@@ -107,7 +107,7 @@ def _mean_reached(values: list[int | None]) -> float | None:
 
 
 def summarize(results: Sequence[EpisodeResult]) -> dict[str, Any]:
-    """Means over episodes; steps_to_* average the episodes that reached the level (null if none)."""
+    """Means over episodes; steps_to_* average the episodes that reached it (null if none)."""
     if not results:
         raise ValueError("no episodes to summarise")
     return {

@@ -38,7 +38,7 @@ def sample_training_goals(cfg: TrainConfig, rng: np.random.Generator) -> np.ndar
 
 
 class LocalRunner:
-    """Trains one team in this process, an episode at a time; the caller owns time and I/O cadence."""
+    """Trains one team in this process, an episode at a time; the caller owns time and I/O."""
 
     def __init__(self, cfg: TrainConfig, device: str = "cpu") -> None:
         self.cfg = cfg

@@ -8,7 +8,7 @@ import numpy as np
 import torch
 
 from mapf.learn.acting import epsilon_greedy
-from mapf.learn.dqn import SlotLearner
+from mapf.learn.dqn import SlotBatch, SlotLearner
 from mapf.learn.ensemble import NetSpec, SlotEnsemble
 from mapf.learn.inputs import to_input
 from mapf.learn.presets import TrainConfig
@@ -61,23 +61,9 @@ class SlotTeam:
 
     def train(self, batch: TransitionBatch) -> dict[str, float]:
         """One gradient step for every slot; `batch` holds n_slots × batch_size transitions."""
-        return self.learner.update(self._slot_tensors(batch))
-
-    def _slot_tensors(self, batch: TransitionBatch) -> dict[str, torch.Tensor]:
-        s, b = self.n_slots, self.cfg.batch_size
-        if len(batch) != s * b:
-            raise ValueError(f"expected {s * b} transitions, got {len(batch)}")
-
-        def shaped(a: np.ndarray) -> torch.Tensor:
-            return torch.from_numpy(np.ascontiguousarray(a)).to(self.device).reshape(s, b, *a.shape[1:])
-
-        return {
-            "obs": shaped(to_input(batch.spatial, batch.features)),
-            "actions": shaped(batch.actions.astype(np.int64)),
-            "rewards": shaped(batch.rewards.astype(np.float32)),
-            "next_obs": shaped(to_input(batch.next_spatial, batch.next_features)),
-            "dones": shaped(batch.dones.astype(np.float32)),
-        }
+        if len(batch) != self.batch_transitions:
+            raise ValueError(f"expected {self.batch_transitions} transitions, got {len(batch)}")
+        return self.learner.update(SlotBatch.from_transitions(batch, self.n_slots, self.device))
 
     def set_target(self, flat: torch.Tensor, version: int) -> None:
         """Swap in a newer θ⁻ (older versions are ignored)."""

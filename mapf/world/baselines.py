@@ -1,4 +1,4 @@
-"""Reference policies on the same protocol: random walk, local greedy heuristic, omniscient oracle."""
+"""Reference policies on one protocol: random walk, local greedy heuristic, omniscient oracle."""
 
 from __future__ import annotations
 
@@ -7,7 +7,17 @@ from typing import Protocol
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from mapf.world.grid import ACTION_DELTAS, DOWN, LEFT, N_ACTIONS, RIGHT, STAY, UP, GridWorld, Observation
+from mapf.world.grid import (
+    ACTION_DELTAS,
+    DOWN,
+    LEFT,
+    N_ACTIONS,
+    RIGHT,
+    STAY,
+    UP,
+    GridWorld,
+    Observation,
+)
 
 # Channel indices of the observation (contract: 0 walls, 1 own agents, 2 own uncovered goals).
 _WALL, _AGENTS, _GOALS = 0, 1, 2
@@ -47,7 +57,7 @@ def _toward(dr: np.ndarray, dc: np.ndarray, rng: np.random.Generator) -> np.ndar
 
 
 class GreedyPolicy:
-    """Local heuristic from the observation alone: nearest visible goal, else wander straight on."""
+    """Local heuristic from the observation alone: nearest visible goal, else wander on."""
 
     def __init__(self, seed: int = 0, turn_prob: float = 0.02) -> None:
         self.rng = np.random.default_rng(seed)
@@ -78,7 +88,7 @@ class GreedyPolicy:
 
 
 class OraclePolicy:
-    """Omniscient upper bound: optimal agent-goal assignment on Manhattan distance, then shortest moves."""
+    """Omniscient upper bound: optimal assignment on Manhattan distance, then shortest moves."""
 
     def __init__(self, seed: int = 0, reassign_every: int = 20) -> None:
         self.rng = np.random.default_rng(seed)
@@ -112,11 +122,35 @@ class OraclePolicy:
         rows, cols = self.target[:, 0], self.target[:, 1]
         # A target is stale once another agent covered it (or it never was a goal).
         stale = world.covered[rows, cols] | (world.goal_team[rows, cols] < 0)
-        if self.steps_since >= self.reassign_every or (stale & self.assigned & ~world.committed).any():
+        stale &= self.assigned & ~world.committed
+        if self.steps_since >= self.reassign_every or stale.any():
             self._assign(world)
         self.steps_since += 1
-        delta = self.target - world.positions
-        return _toward(delta[:, 0], delta[:, 1], self.rng)
+        return self._route(world)
+
+    def _route(self, world: GridWorld) -> np.ndarray:
+        """Shortest moves that avoid cells blocked for good (walls, obstacles, committed agents)."""
+        n = world.n_agents
+        pos = world.positions
+        delta = self.target - pos
+        dr, dc = delta[:, 0], delta[:, 1]
+        first = _toward(dr, dc, self.rng)
+        vertical_first = np.isin(first, (UP, DOWN))
+        other = np.where(vertical_first, np.where(dc > 0, RIGHT, LEFT), np.where(dr > 0, DOWN, UP))
+        other_useful = np.where(vertical_first, dc != 0, dr != 0)
+        side = np.where(vertical_first, self.rng.choice([LEFT, RIGHT], n),
+                        self.rng.choice([UP, DOWN], n))
+        options = np.stack([first, np.where(other_useful, other, side), side], axis=1)
+        blocked = world.obstacles.copy()
+        blocked[pos[world.committed, 0], pos[world.committed, 1]] = True
+        nxt = pos[:, None, :] + ACTION_DELTAS[options]
+        inside = ((nxt >= 0) & (nxt < (world.height, world.width))).all(axis=2)
+        r = np.clip(nxt[..., 0], 0, world.height - 1)
+        c = np.clip(nxt[..., 1], 0, world.width - 1)
+        free = inside & ~blocked[r, c]
+        pick = np.where(free.any(axis=1), free.argmax(axis=1), 0)
+        action = options[np.arange(n), pick]
+        return np.where((dr == 0) & (dc == 0), STAY, action)
 
 
 def make_baseline(name: str, seed: int = 0) -> Policy:
