@@ -1,0 +1,102 @@
+"""Whole runs through the CLI: a seeded tiny training beats random walk; eval JSON; resume."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def mapf(*args: str, timeout: float = 600) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "mapf.cli", *args], capture_output=True, text=True, cwd=ROOT,
+        timeout=timeout,
+    )
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("runs") / "tiny"
+    done = mapf("train", "--local", "--preset", "tiny", "--seed", "0", "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    return out
+
+
+@pytest.mark.slow
+def test_tiny_training_writes_a_complete_run_dir(tiny_run: Path) -> None:
+    for name in ("settings.json", "metrics.jsonl", "target.pt", "checkpoint/DONE",
+                 "eval/summary.json", "eval/random_completion.png", "eval/x.gif"):
+        assert (tiny_run / name).exists(), name
+    lines = (tiny_run / "metrics.jsonl").read_text().splitlines()
+    assert len(lines) == 120
+    assert json.loads(lines[-1])["episode"] == 120
+    assert list((tiny_run / "tb").glob("events.*")), "TensorBoard scalars missing"
+
+
+@pytest.mark.slow
+def test_tiny_training_beats_random_walk(tiny_run: Path, tmp_path: Path) -> None:
+    scores = {}
+    for policy in ("learned", "random"):
+        out = tmp_path / f"{policy}.json"
+        done = mapf("eval", str(tiny_run), "--policy", policy, "--episodes", "40", "--json",
+                    str(out))
+        assert done.returncode == 0, done.stderr
+        scores[policy] = json.loads(out.read_text())
+    assert set(scores["learned"]) >= {"completion", "success", "steps_to_85", "steps_to_100"}
+    assert scores["learned"]["completion"] > scores["random"]["completion"] + 0.15
+
+
+@pytest.mark.slow
+def test_eval_any_shape_size_and_body_count(tiny_run: Path, tmp_path: Path) -> None:
+    out = tmp_path / "x.json"
+    done = mapf("eval", str(tiny_run), "--shape", "x", "--size", "40", "--agents", "30",
+                "--steps", "60", "--episodes", "1", "--json", str(out), "--gif",
+                str(tmp_path / "x.gif"))
+    assert done.returncode == 0, done.stderr
+    summary = json.loads(out.read_text())
+    assert summary["agents"] == 30 and summary["size"] == 40
+    assert (tmp_path / "x.gif").stat().st_size > 0 and (tmp_path / "x.png").is_file()
+
+
+@pytest.mark.slow
+def test_resume_continues_the_episode_count(tiny_run: Path, tmp_path: Path) -> None:
+    copy = tmp_path / "copy"
+    subprocess.run(["cp", "-r", str(tiny_run), str(copy)], check=True)
+    settings = json.loads((copy / "settings.json").read_text())
+    settings["config"]["episodes"] = 125
+    (copy / "settings.json").write_text(json.dumps(settings))
+    done = mapf("train", "--local", "--resume", str(copy), "--no-eval")
+    assert done.returncode == 0, done.stderr
+    assert "resumed" in done.stdout and "episode 120" in done.stdout
+    last = json.loads((copy / "metrics.jsonl").read_text().splitlines()[-1])
+    assert last["episode"] == 125
+
+
+def test_bad_inputs_are_clear_errors(tmp_path: Path) -> None:
+    cases = [
+        (("train", "--local", "--preset", "huge"), "unknown preset"),
+        (("train", "--local", "--set", "nonsense=1"), "--set"),
+        (("train", "--local", "--set", "lr=-1"), "lr"),
+        (("eval", "--policy", "learned", "--size", "20", "--k", "2"), "RUN_DIR"),
+        (("eval", "--policy", "greedy", "--shape", "blob", "--size", "20", "--k", "2"), "blob"),
+        (("eval", str(tmp_path), "--policy", "greedy"), "not a run directory"),
+        (("eval", "--policy", "random", "--pattern-file", str(tmp_path / "no.png"),
+          "--size", "20", "--k", "2"), "no.png"),
+    ]
+    for args, needle in cases:
+        done = mapf(*args, timeout=60)
+        assert done.returncode == 2, (args, done.stdout, done.stderr)
+        assert needle in done.stderr, (args, done.stderr)
+        assert "Traceback" not in done.stderr
+
+
+def test_bench_world_prints_json_last_line() -> None:
+    done = mapf("bench", "world", "--size", "40", "--agents", "60", "--k", "3", "--steps", "20")
+    assert done.returncode == 0, done.stderr
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    assert result["agent_steps_per_s"] > 0 and result["ratio"] > 1
