@@ -95,11 +95,15 @@ class OraclePolicy:
         self.reassign_every = reassign_every
         self.target = np.zeros((0, 2), dtype=np.int64)
         self.assigned = np.zeros(0, dtype=bool)
+        self.last_pos = np.zeros((0, 2), dtype=np.int64)
+        self.detour = np.zeros(0, dtype=bool)
         self.steps_since = 0
 
     def reset(self, world: GridWorld) -> None:
         self.target = world.positions.copy()
         self.assigned = np.zeros(world.n_agents, dtype=bool)
+        self.last_pos = np.full_like(world.positions, -1)
+        self.detour = np.zeros(world.n_agents, dtype=bool)
         self.steps_since = self.reassign_every  # assign on the first step
 
     def _assign(self, world: GridWorld) -> None:
@@ -148,9 +152,46 @@ class OraclePolicy:
         r = np.clip(nxt[..., 0], 0, world.height - 1)
         c = np.clip(nxt[..., 1], 0, world.width - 1)
         free = inside & ~blocked[r, c]
-        pick = np.where(free.any(axis=1), free.argmax(axis=1), 0)
+        # An agent that did not move last step (a moving agent was in the way) tries another
+        # free option at random, so head-on meetings do not deadlock.
+        stuck = (pos == self.last_pos).all(axis=1) & (self.rng.random(n) < 0.5)
+        jitter = np.where(free, self.rng.random(free.shape), -1.0).argmax(axis=1)
+        first_free = free.argmax(axis=1)
+        pick = np.where(free.any(axis=1), np.where(stuck, jitter, first_free), 0)
+        self.last_pos = pos.copy()
         action = options[np.arange(n), pick]
+        no_progress = ~free[:, 0] & ~(free[:, 1] & other_useful)
+        # Once every move toward its target is blocked for good, an agent goes round by BFS to
+        # the nearest uncovered goal from then on (a direct move would lead it straight back).
+        self.detour |= no_progress & ((dr != 0) | (dc != 0))
+        self.detour &= ~world.committed
+        if self.detour.any():
+            action[self.detour] = _downhill(world, blocked, np.flatnonzero(self.detour))
         return np.where((dr == 0) & (dc == 0), STAY, action)
+
+
+def _downhill(world: GridWorld, blocked: np.ndarray, agents: np.ndarray) -> np.ndarray:
+    """Moves down the BFS distance field to the nearest uncovered goal, around blocked cells."""
+    h, w = world.height, world.width
+    goals = (world.goal_team >= 0) & ~world.covered
+    big = h * w + 1
+    dist = np.where(goals, 0, big)
+    passable = ~blocked | goals
+    frontier = goals
+    level = 0
+    while frontier.any():  # one vectorised dilation per distance level
+        level += 1
+        grow = np.zeros_like(frontier)
+        grow[1:] |= frontier[:-1]
+        grow[:-1] |= frontier[1:]
+        grow[:, 1:] |= frontier[:, :-1]
+        grow[:, :-1] |= frontier[:, 1:]
+        frontier = grow & passable & (dist == big)
+        dist[frontier] = level
+    pad = np.pad(dist, 1, constant_values=big)
+    pos = world.positions[agents] + 1
+    around = np.stack([pad[pos[:, 0] + dr, pos[:, 1] + dc] for dr, dc in ACTION_DELTAS[1:]], 1)
+    return _MOVES[around.argmin(axis=1)]
 
 
 def make_baseline(name: str, seed: int = 0) -> Policy:

@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
+from scipy import ndimage
 
 from mapf.world.font import FONT_HEIGHT, FONT_WIDTH, VISIBLE_CHARS, glyph
 from mapf.world.shapes import draw_polyline, draw_segments, draw_text
@@ -145,16 +146,41 @@ _ELEMENTS: dict[str, Element] = {
 }
 
 
+def _outside(mask: np.ndarray) -> np.ndarray:
+    """The largest 4-connected region of non-goal cells (where most agents start)."""
+    labels, count = ndimage.label(~mask)
+    if count == 0:
+        return np.zeros_like(mask)
+    sizes = np.bincount(labels.ravel())[1:]
+    return labels == 1 + int(sizes.argmax())
+
+
+def coverable(mask: np.ndarray) -> np.ndarray:
+    """Keep the goals that touch the outside region.
+
+    An agent commits on the first uncovered goal it steps on, so a goal whose every neighbour
+    is another goal (the inside of a filled blob) can never be reached once its rim is covered:
+    it would cap completion for every policy. Filled shapes become their outlines.
+    """
+    if not mask.any():
+        return mask.copy()
+    outside = np.pad(_outside(mask), 1)
+    touches = outside[:-2, 1:-1] | outside[2:, 1:-1] | outside[1:-1, :-2] | outside[1:-1, 2:]
+    return mask & touches
+
+
 def _fit_count(
     rng: np.random.Generator, mask: np.ndarray, min_goals: int, max_goals: int
 ) -> np.ndarray:
-    """Randomly drop cells above max_goals, or add scattered cells below min_goals."""
+    """Randomly drop cells above max_goals, or add scattered outside cells below min_goals."""
     flat = mask.ravel().copy()
     on = np.flatnonzero(flat)
     if on.size > max_goals:
         flat[rng.choice(on, on.size - max_goals, replace=False)] = False
     elif on.size < min_goals:
-        off = np.flatnonzero(~flat)
+        off = np.flatnonzero(_outside(mask).ravel())
+        if off.size < min_goals - on.size:
+            off = np.flatnonzero(~flat)
         flat[rng.choice(off, min_goals - on.size, replace=False)] = True
     return flat.reshape(mask.shape)
 
@@ -183,7 +209,7 @@ def random_pattern_of_kind(
             break
         budget = -(-(target - have) // max(1, parts - i))
         choices[rng.integers(len(choices))](rng, mask, budget)
-    return _fit_count(rng, mask, min_goals, max_goals)
+    return _fit_count(rng, coverable(mask), min_goals, max_goals)
 
 
 def random_pattern(
