@@ -34,6 +34,8 @@ def add_parser(sub: Any) -> None:
         "--set", action="append", default=[], metavar="KEY=VALUE",
         help="override any preset field, e.g. --set lr=1e-3 --set hidden=[256,256]",
     )
+    p.add_argument("--threads", type=int, default=None,
+                   help="torch threads (default: torch's; use 1 when sharing the cores)")
     p.add_argument("--no-eval", action="store_true", help="skip the final evaluation")
     p.set_defaults(func=run)
 
@@ -63,6 +65,10 @@ def run(args: argparse.Namespace) -> int:
     if not args.local:
         raise ValueError("distributed training runs with `mapf up`; use `mapf train --local` here")
     check_device(args.device)
+    if args.threads is not None:
+        if args.threads < 1:
+            raise ValueError(f"--threads must be at least 1, got {args.threads}")
+        torch.set_num_threads(args.threads)
     if args.resume:
         cfg = load_settings(args.resume)
         out = Path(args.resume)

@@ -214,3 +214,18 @@ class SlotEnsemble(nn.Module):
             wb = off + n_in * n_out
             w.copy_(flat[off:wb].view(1, n_in, n_out).expand_as(w))
             b.copy_(flat[wb : wb + n_out].view(1, 1, n_out).expand_as(b))
+
+    @torch.no_grad()
+    def pull_toward(self, flat: torch.Tensor, fraction: float) -> None:
+        """θᵢ ← θᵢ + fraction·(flat − θᵢ) for every slot (1 = FedAvg's reset, 0 = nothing)."""
+        if not 0.0 <= fraction <= 1.0:
+            raise ValueError(f"fraction must lie in [0, 1], got {fraction}")
+        if fraction == 0.0:
+            return
+        flat = self._check_flat(flat)
+        for (off, n_in, n_out), w, b in zip(
+            flat_layout(self.spec), self.weights(), self.biases(), strict=True
+        ):
+            wb = off + n_in * n_out
+            w.lerp_(flat[off:wb].view(1, n_in, n_out).expand_as(w), fraction)
+            b.lerp_(flat[wb : wb + n_out].view(1, 1, n_out).expand_as(b), fraction)

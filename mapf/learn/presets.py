@@ -31,6 +31,10 @@ class TrainConfig(BaseModel):
     updates_per_step: float = Field(1.0, gt=0)
     target_every: int = Field(500, ge=1)
     grad_clip: float | None = 10.0
+    # At each θ⁻ round every slot moves this fraction of the way to θ⁻ (0 = the paper's fully
+    # independent slots; 1 = FedAvg's reset). It bounds how far slots drift apart, which is
+    # what keeps their mean a good network.
+    slot_pull: float = Field(0.0, ge=0, le=1)
     chunk_slots: int = Field(64, ge=1)
     # Exploration: ε decays linearly per episode over the first eps_decay_episodes.
     eps_start: float = Field(0.5, ge=0, le=1)

@@ -68,7 +68,9 @@ class SlotTeam:
     def set_target(self, flat: torch.Tensor, version: int) -> None:
         """Swap in a newer θ⁻ (older versions are ignored)."""
         if version > self.target_version or version == 0:
-            self.learner.set_target(flat.to(self.device))
+            flat = flat.to(self.device)
+            self.learner.set_target(flat)
+            self.ensemble.pull_toward(flat, self.cfg.slot_pull)
             self.target_version = version
 
     def average_target(self, version: int) -> None:
