@@ -12,7 +12,6 @@ from mapf.commands.evaluation import (
     PatternSpec,
     default_goals_range,
     evaluate,
-    load_target,
     make_policy,
     write_plot,
 )
@@ -20,7 +19,7 @@ from mapf.learn.evaluate import EpisodeResult
 from mapf.learn.presets import TrainConfig
 from mapf.rundir import load_settings
 
-POLICIES = ("learned", "random", "greedy", "oracle")
+POLICIES = ("learned", "slots", "random", "greedy", "oracle")
 
 
 def add_parser(sub: Any) -> None:
@@ -43,18 +42,15 @@ def add_parser(sub: Any) -> None:
     p.set_defaults(func=run)
 
 
-def _resolve(args: argparse.Namespace) -> tuple[TrainConfig | None, Any, int, int, int]:
-    """Run config, θ⁻, and the size / k / steps the protocol uses."""
+def _resolve(args: argparse.Namespace) -> tuple[TrainConfig | None, int, int, int]:
+    """Run config and the size / k / steps the protocol uses."""
     cfg = load_settings(args.run_dir) if args.run_dir else None
-    target = None
-    if args.policy == "learned":
-        if args.run_dir is None:
-            raise ValueError("--policy learned needs RUN_DIR (or --policy random|greedy|oracle)")
-        flat, spec, _ = load_target(args.run_dir)
-        target = (flat, spec)
+    if cfg is None and args.policy in ("learned", "slots"):
+        raise ValueError(f"--policy {args.policy} needs RUN_DIR (or --policy random|greedy|oracle)")
     if cfg is None and (args.size is None or args.k is None):
         raise ValueError("without RUN_DIR give --size and --k")
-    if cfg is not None and args.k is not None and args.k != cfg.k and args.policy == "learned":
+    own_nets = args.policy in ("learned", "slots")
+    if cfg is not None and args.k is not None and args.k != cfg.k and own_nets:
         raise ValueError(f"--k {args.k}: the learned team sees k={cfg.k}")
     size = args.size or (cfg.eval_size if cfg else 0)
     k = args.k or (cfg.k if cfg else 0)
@@ -64,15 +60,15 @@ def _resolve(args: argparse.Namespace) -> tuple[TrainConfig | None, Any, int, in
             raise ValueError(f"{name} must be positive, got {value}")
     if args.agents is not None and args.agents <= 0:
         raise ValueError(f"--agents must be positive, got {args.agents}")
-    return cfg, target, size, k, steps
+    return cfg, size, k, steps
 
 
 def run(args: argparse.Namespace) -> int:
-    cfg, target, size, k, steps = _resolve(args)
+    cfg, size, k, steps = _resolve(args)
     pattern = PatternSpec(shape=args.shape, text=args.text, file=args.pattern_file)
     fixed = pattern.label != "random"
     episodes = args.episodes or (3 if fixed else (cfg.eval_episodes if cfg else 100))
-    policy = make_policy(args.policy, args.seed, target)
+    policy = make_policy(args.policy, args.seed, args.run_dir, cfg)
 
     def on_episode(i: int, r: EpisodeResult) -> None:
         print(f"episode {i + 1}/{episodes}: completion {r.completion:.3f} "

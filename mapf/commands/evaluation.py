@@ -10,8 +10,15 @@ from typing import Any
 import numpy as np
 import torch
 
-from mapf.learn.ensemble import NetSpec
-from mapf.learn.evaluate import EpisodeResult, LearnedPolicy, mean_curve, run_episode, summarize
+from mapf.learn.ensemble import NetSpec, SlotEnsemble
+from mapf.learn.evaluate import (
+    EpisodeResult,
+    LearnedPolicy,
+    SlotsPolicy,
+    mean_curve,
+    run_episode,
+    summarize,
+)
 from mapf.learn.presets import TrainConfig
 from mapf.world.baselines import Policy, make_baseline
 from mapf.world.grid import GridWorld, WorldConfig
@@ -67,11 +74,25 @@ def load_target(run_dir: Path) -> tuple[torch.Tensor, NetSpec, dict[str, Any]]:
     return data["flat"], spec, data
 
 
-def make_policy(name: str, seed: int, target: tuple[torch.Tensor, NetSpec] | None) -> Policy:
-    if name == "learned":
-        if target is None:
-            raise ValueError("--policy learned needs a RUN_DIR with a trained θ⁻")
-        return LearnedPolicy(target[0], target[1], seed=seed)
+def load_slots(run_dir: Path, spec: NetSpec, n_slots: int) -> SlotEnsemble:
+    """The team's slot networks from the run's checkpoint."""
+    path = Path(run_dir) / "checkpoint" / "team.pt"
+    if not path.is_file():
+        raise FileNotFoundError(f"no slot checkpoint in {run_dir} (missing checkpoint/team.pt)")
+    ensemble = SlotEnsemble(spec, n_slots, seed=0)
+    ensemble.load_state_dict(torch.load(path, map_location="cpu")["ensemble"])
+    return ensemble
+
+
+def make_policy(name: str, seed: int, run_dir: Path | None, cfg: TrainConfig | None) -> Policy:
+    """learned (θ⁻), slots (the team's own networks), or a baseline by name."""
+    if name in ("learned", "slots"):
+        if run_dir is None or cfg is None:
+            raise ValueError(f"--policy {name} needs RUN_DIR (or --policy random|greedy|oracle)")
+        flat, spec, _ = load_target(run_dir)
+        if name == "slots":
+            return SlotsPolicy(load_slots(run_dir, spec, cfg.slots))
+        return LearnedPolicy(flat, spec, seed=seed)
     return make_baseline(name, seed=seed)
 
 

@@ -9,7 +9,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from mapf.learn.ensemble import NetSpec, mlp_forward
+from mapf.learn.acting import round_robin_slots
+from mapf.learn.ensemble import NetSpec, SlotEnsemble, mlp_forward
 from mapf.learn.inputs import to_input
 from mapf.world.baselines import Policy
 from mapf.world.grid import GridWorld, Observation
@@ -37,6 +38,23 @@ class LearnedPolicy:
             explore = self.rng.random(greedy.shape[0]) < self.eps
             greedy = np.where(explore, self.rng.integers(0, 5, greedy.shape[0]), greedy)
         return greedy.astype(np.int64)
+
+
+class SlotsPolicy:
+    """The team's own slot networks drive the bodies round-robin (body i → slot i mod S), greedy."""
+
+    def __init__(self, ensemble: SlotEnsemble) -> None:
+        self.ensemble = ensemble
+
+    def reset(self, world: GridWorld) -> None:
+        pass
+
+    @torch.no_grad()
+    def act(self, world: GridWorld, obs: Observation) -> np.ndarray:
+        x = torch.from_numpy(to_input(obs.spatial, obs.features)).to(self.ensemble.device)
+        slots = torch.from_numpy(round_robin_slots(world.n_agents, self.ensemble.n_slots))
+        q = self.ensemble.act_values(slots.to(self.ensemble.device), x)
+        return q.argmax(dim=1).cpu().numpy().astype(np.int64)
 
 
 @dataclass

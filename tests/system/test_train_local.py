@@ -83,6 +83,7 @@ def test_bad_inputs_are_clear_errors(tmp_path: Path) -> None:
         (("train", "--local", "--set", "nonsense=1"), "--set"),
         (("train", "--local", "--set", "lr=-1"), "lr"),
         (("eval", "--policy", "learned", "--size", "20", "--k", "2"), "RUN_DIR"),
+        (("eval", "--policy", "slots", "--size", "20", "--k", "2"), "RUN_DIR"),
         (("eval", "--policy", "greedy", "--shape", "blob", "--size", "20", "--k", "2"), "blob"),
         (("eval", str(tmp_path), "--policy", "greedy"), "not a run directory"),
         (("eval", "--policy", "random", "--pattern-file", str(tmp_path / "no.png"),
