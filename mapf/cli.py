@@ -1,4 +1,4 @@
-"""The `mapf` command: train, eval, bench (and, with the services, up)."""
+"""The `mapf` command: train, eval, suite, bench."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from mapf.commands import bench_cmd, eval_cmd, train_cmd
+from mapf.commands import bench_cmd, eval_cmd, suite_cmd, train_cmd
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -14,6 +14,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     train_cmd.add_parser(sub)
     eval_cmd.add_parser(sub)
+    suite_cmd.add_parser(sub)
     bench_cmd.add_parser(sub)
     return parser
 

@@ -64,6 +64,18 @@ def test_eval_any_shape_size_and_body_count(tiny_run: Path, tmp_path: Path) -> N
 
 
 @pytest.mark.slow
+def test_suite_and_slots_policy(tiny_run: Path) -> None:
+    done = mapf("suite", str(tiny_run), "--size", "30", "--steps", "40", "--shapes", "x,house",
+                "--policies", "learned,slots,random,oracle", "--agents", "x=20")
+    assert done.returncode == 0, done.stderr
+    table = json.loads(done.stdout.strip().splitlines()[-1])["completion"]
+    assert set(table) == {"x", "house"}
+    assert set(table["x"]) == {"learned", "slots", "random", "oracle"}
+    assert table["house"]["oracle"] >= table["house"]["random"]
+    assert all(0.0 <= v <= 1.0 for row in table.values() for v in row.values())
+
+
+@pytest.mark.slow
 def test_resume_continues_the_episode_count(tiny_run: Path, tmp_path: Path) -> None:
     copy = tmp_path / "copy"
     subprocess.run(["cp", "-r", str(tiny_run), str(copy)], check=True)

@@ -1,0 +1,73 @@
+"""`mapf suite`: every named shape × every policy on one protocol, as a table and one JSON line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from mapf.commands.evaluation import PatternSpec, default_goals_range, evaluate, make_policy
+from mapf.rundir import load_settings
+from mapf.world.shapes import SHAPES
+
+SUITE_POLICIES = ("learned", "random", "greedy", "oracle")
+
+
+def add_parser(sub: Any) -> None:
+    p = sub.add_parser("suite", help="zero-shot table: shapes × policies (learned vs baselines)")
+    p.add_argument("run_dir", type=Path)
+    p.add_argument("--shapes", default=",".join(SHAPES), help="comma-separated shape names")
+    p.add_argument("--policies", default=",".join(SUITE_POLICIES))
+    p.add_argument("--size", type=int, default=150)
+    p.add_argument("--steps", type=int, default=500)
+    p.add_argument("--agents", default="x=550", help="NAME=N pairs; other shapes get |P| agents")
+    p.add_argument("--episodes", type=int, default=1)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, default=None, help="directory for JSON and GIFs")
+    p.set_defaults(func=run)
+
+
+def _agents(spec: str) -> dict[str, int]:
+    pairs: dict[str, int] = {}
+    for item in filter(None, spec.split(",")):
+        name, sep, count = item.partition("=")
+        if not sep or not count.isdigit() or int(count) < 1:
+            raise ValueError(f"--agents {item!r}: expected NAME=N with N ≥ 1")
+        pairs[name] = int(count)
+    return pairs
+
+
+def run(args: argparse.Namespace) -> int:
+    cfg = load_settings(args.run_dir)
+    shapes = [s for s in args.shapes.split(",") if s]
+    policies = [p for p in args.policies.split(",") if p]
+    agents = _agents(args.agents)
+    if args.out:
+        args.out.mkdir(parents=True, exist_ok=True)
+    table: dict[str, dict[str, float]] = {}
+    for shape in shapes:
+        for name in policies:
+            started = time.monotonic()
+            policy = make_policy(name, args.seed, args.run_dir, cfg)
+            gif = args.out / f"{shape}_{name}.gif" if args.out and name == "learned" else None
+            summary, _ = evaluate(
+                policy, PatternSpec(shape=shape), size=args.size, k=cfg.k, steps=args.steps,
+                episodes=args.episodes, seed=args.seed,
+                goals_range=default_goals_range(cfg, args.size), agents=agents.get(shape),
+                gif=gif,
+            )
+            table.setdefault(shape, {})[name] = round(summary["completion"], 4)
+            print(f"{shape:8s} {name:8s} completion {summary['completion']:.3f} "
+                  f"({summary['agents']:.0f} agents, {summary['goals']:.0f} goals, "
+                  f"{time.monotonic() - started:.0f} s)", file=sys.stderr, flush=True)
+            if args.out:
+                (args.out / f"{shape}_{name}.json").write_text(json.dumps(summary, indent=2))
+    header = "shape     " + "".join(f"{p:>9s}" for p in policies)
+    print(header)
+    for shape, row in table.items():
+        print(f"{shape:10s}" + "".join(f"{row[p]:9.3f}" for p in policies))
+    print(json.dumps({"size": args.size, "steps": args.steps, "completion": table}))
+    return 0

@@ -1,0 +1,1 @@
+"""The wire layer: key expressions, versioned messages, codec, settings and zenoh helpers."""

@@ -1,0 +1,326 @@
+"""zenoh sessions with retry, an in-process router, bounded-queue subscribers, liveliness."""
+
+from __future__ import annotations
+
+import json
+import logging
+import queue
+import socket
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import zenoh
+
+from mapf.wire.codec import encode
+from mapf.wire.messages import Message
+from mapf.wire.settings import ServiceSettings, ZenohSettings, zenoh_config
+
+log = logging.getLogger("mapf.wire")
+
+
+class SessionError(RuntimeError):
+    """No zenoh session could be opened in time."""
+
+
+def open_session(
+    conf: zenoh.Config | ZenohSettings | ServiceSettings,
+    *,
+    timeout_s: float | None = None,
+    initial_s: float | None = None,
+    max_s: float | None = None,
+) -> zenoh.Session:
+    """zenoh.open with exponential backoff: a client open raises at once while no router is up.
+
+    Retry limits come from the settings (connect_timeout_s, retry_initial_s, retry_max_s)
+    unless given. Once open, zenoh itself reconnects and re-declares on router restarts.
+    """
+    z = conf.zenoh if isinstance(conf, ServiceSettings) else conf
+    if isinstance(z, ZenohSettings):
+        timeout_s = z.connect_timeout_s if timeout_s is None else timeout_s
+        initial_s = z.retry_initial_s if initial_s is None else initial_s
+        max_s = z.retry_max_s if max_s is None else max_s
+        config = zenoh_config(z)
+    else:
+        config = z
+    timeout_s = 30.0 if timeout_s is None else timeout_s
+    delay = 0.1 if initial_s is None else initial_s
+    max_s = 2.0 if max_s is None else max_s
+    deadline = time.monotonic() + timeout_s
+    attempt = 0
+    while True:
+        attempt += 1
+        try:
+            return zenoh.open(config)
+        except zenoh.ZError as e:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise SessionError(f"zenoh.open failed {attempt} times in {timeout_s}s: {e}") from e
+            if attempt == 1:
+                log.info("zenoh.open failed (%s); retrying for up to %.0fs", e, timeout_s)
+            time.sleep(min(delay, left))
+            delay = min(delay * 2, max_s)
+
+
+def free_tcp_endpoint(host: str = "127.0.0.1") -> str:
+    """tcp/<host>:<port> on a port that was free a moment ago (bind to 0, then release)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return f"tcp/{host}:{s.getsockname()[1]}"
+
+
+class Router:
+    """A router-mode Python session listening on `endpoint`: a real router, no binary needed."""
+
+    def __init__(self, endpoint: str | None = None, config_file: str | None = None) -> None:
+        tries = 1 if endpoint is not None else 5  # a picked free port may be taken meanwhile
+        last: Exception | None = None
+        for _ in range(tries):
+            ep = endpoint or free_tcp_endpoint()
+            conf = zenoh.Config.from_file(config_file) if config_file else zenoh.Config()
+            conf.insert_json5("mode", json.dumps("router"))
+            conf.insert_json5("listen/endpoints", json.dumps([ep]))
+            conf.insert_json5("scouting/multicast/enabled", "false")
+            try:
+                self.session = zenoh.open(conf)
+            except zenoh.ZError as e:
+                last = e
+                continue
+            self.endpoint = ep
+            return
+        raise SessionError(f"router could not listen: {last}")
+
+    def close(self) -> None:
+        self.session.close()
+
+    def __enter__(self) -> Router:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+@dataclass(frozen=True)
+class Received:
+    """What a callback hands over: the key and a copy of the payload (put/delete/reply/error)."""
+
+    key: str
+    payload: bytes
+    kind: str = "put"
+
+
+class _Counter:
+    def __init__(self) -> None:
+        self.value = 0
+        self._lock = threading.Lock()
+
+    def add(self, n: int = 1) -> None:
+        with self._lock:
+            self.value += n
+
+
+class BoundedSubscriber:
+    """Subscriber whose callback only copies the sample into a bounded queue.
+
+    Never work inside a zenoh callback (NOTES): a slow callback stalls BLOCK publishers and
+    the router drops the session. When the queue is full the sample is dropped and counted.
+    """
+
+    def __init__(self, session: zenoh.Session, key_expr: str, maxsize: int = 1024) -> None:
+        self.key_expr = key_expr
+        self.queue: queue.Queue[Received] = queue.Queue(maxsize)
+        self._dropped = _Counter()
+        self._received = _Counter()
+        self._sub = session.declare_subscriber(key_expr, self._on_sample)
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        kind = "delete" if sample.kind == zenoh.SampleKind.DELETE else "put"
+        self._received.add()
+        try:
+            self.queue.put_nowait(Received(str(sample.key_expr), sample.payload.to_bytes(), kind))
+        except queue.Full:
+            self._dropped.add()
+
+    @property
+    def dropped(self) -> int:
+        return self._dropped.value
+
+    @property
+    def received(self) -> int:
+        return self._received.value
+
+    def get(self, timeout: float | None = None) -> Received | None:
+        """Next sample, waiting up to `timeout` seconds (None = forever); None on timeout."""
+        try:
+            return self.queue.get(timeout=timeout)
+        except queue.Empty:
+            return None
+
+    def drain(self, limit: int = 1 << 30) -> list[Received]:
+        """Everything queued now (up to `limit`), without waiting."""
+        out: list[Received] = []
+        while len(out) < limit:
+            try:
+                out.append(self.queue.get_nowait())
+            except queue.Empty:
+                break
+        return out
+
+    def close(self) -> None:
+        self._sub.undeclare()
+
+    def __enter__(self) -> BoundedSubscriber:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class QueryQueue:
+    """Queryable whose callback only queues the Query; a worker thread replies later.
+
+    A full queue drops the query (the querier times out) and counts it.
+    """
+
+    def __init__(self, session: zenoh.Session, key_expr: str, maxsize: int = 64) -> None:
+        self.key_expr = key_expr
+        self.queue: queue.Queue[zenoh.Query] = queue.Queue(maxsize)
+        self._dropped = _Counter()
+        self._qbl = session.declare_queryable(key_expr, self._on_query)
+
+    def _on_query(self, q: zenoh.Query) -> None:
+        try:
+            self.queue.put_nowait(q)
+        except queue.Full:
+            self._dropped.add()
+
+    @property
+    def dropped(self) -> int:
+        return self._dropped.value
+
+    def get(self, timeout: float | None = None) -> zenoh.Query | None:
+        try:
+            return self.queue.get(timeout=timeout)
+        except queue.Empty:
+            return None
+
+    def close(self) -> None:
+        self._qbl.undeclare()
+
+
+def query(
+    session: zenoh.Session, selector: str, *, payload: bytes | None = None, timeout_s: float = 1.0
+) -> list[Received]:
+    """All replies to a get (kind 'reply' or 'error'), collected until the timeout or the end."""
+    out: list[Received] = []
+    for reply in session.get(selector, payload=payload, timeout=timeout_s):
+        if reply.ok is not None:
+            out.append(Received(str(reply.ok.key_expr), reply.ok.payload.to_bytes(), "reply"))
+        elif reply.err is not None:
+            out.append(Received(selector, reply.err.payload.to_bytes(), "error"))
+    return out
+
+
+class Publishers:
+    """Publishers declared once per (key, congestion control) and reused (zenoh #1518)."""
+
+    def __init__(self, session: zenoh.Session) -> None:
+        self.session = session
+        self._pubs: dict[tuple[str, bool], zenoh.Publisher] = {}
+        self._lock = threading.Lock()
+
+    def get(self, key: str, block: bool = False) -> zenoh.Publisher:
+        """BLOCK for large payloads: with DROP a large put can vanish silently (zenoh #2258)."""
+        with self._lock:
+            pub = self._pubs.get((key, block))
+            if pub is None:
+                cc = zenoh.CongestionControl.BLOCK if block else zenoh.CongestionControl.DROP
+                pub = self.session.declare_publisher(key, congestion_control=cc)
+                self._pubs[(key, block)] = pub
+            return pub
+
+    def put(self, key: str, payload: bytes, block: bool = False) -> None:
+        self.get(key, block).put(payload)
+
+    def publish(self, key: str, msg: Message) -> int:
+        """Encode and put `msg` (BLOCK if its kind is large); returns the payload size."""
+        data = encode(msg)
+        self.get(key, msg.BLOCK).put(data)
+        return len(data)
+
+    def close(self) -> None:
+        with self._lock:
+            for pub in self._pubs.values():
+                pub.undeclare()
+            self._pubs.clear()
+
+
+def declare_alive(session: zenoh.Session, key: str) -> zenoh.LivelinessToken:
+    """A liveliness token on `key` (Keys.alive): gone < 1 s after this process dies."""
+    return session.liveliness().declare_token(key)
+
+
+def alive_now(session: zenoh.Session, key_expr: str, timeout_s: float = 1.0) -> set[str]:
+    """Keys of the tokens alive now matching `key_expr` (a one-shot liveliness query)."""
+    out: set[str] = set()
+    for reply in session.liveliness().get(key_expr, timeout=timeout_s):
+        if reply.ok is not None:
+            out.add(str(reply.ok.key_expr))
+    return out
+
+
+class LivelinessWatcher:
+    """Tracks which tokens under `key_expr` are alive; the callback only queues events.
+
+    `history=True` reports tokens already alive at declaration. A vanished token may be a
+    router restart, not a death (NOTES): callers should treat it as suspended for a while.
+    """
+
+    def __init__(self, session: zenoh.Session, key_expr: str, history: bool = True) -> None:
+        self._events: queue.SimpleQueue[tuple[str, bool]] = queue.SimpleQueue()  # rare: unbounded
+        self._alive: set[str] = set()
+        self._sub = session.liveliness().declare_subscriber(
+            key_expr, self._on_sample, history=history
+        )
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        self._events.put((str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT))
+
+    def poll(self) -> list[tuple[str, bool]]:
+        """Apply and return the (key, alive) events since the last poll."""
+        events: list[tuple[str, bool]] = []
+        while True:
+            try:
+                key, up = self._events.get_nowait()
+            except queue.Empty:
+                return events
+            (self._alive.add if up else self._alive.discard)(key)
+            events.append((key, up))
+
+    def members(self) -> set[str]:
+        self.poll()
+        return set(self._alive)
+
+    def wait(self, pred: Callable[[set[str]], bool], timeout_s: float) -> bool:
+        """Poll until pred(members) holds or the timeout passes; whether it held."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            if pred(self.members()):
+                return True
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(0.01)
+
+    def close(self) -> None:
+        self._sub.undeclare()
+
+
+def undeclare_all(*objs: Any) -> None:
+    """Undeclare/close each object, logging (not raising) failures: for shutdown paths."""
+    for o in objs:
+        try:
+            (o.undeclare if hasattr(o, "undeclare") else o.close)()
+        except Exception:
+            log.exception("undeclare of %r failed", o)
