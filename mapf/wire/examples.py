@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mapf.learn.inputs import pack_spatial
+from mapf.learn.inputs import pack_spatial, packed_nbytes
 from mapf.wire.arrays import crc32
 from mapf.wire.messages import (
     ActMsg,
@@ -20,10 +20,18 @@ from mapf.wire.messages import (
     WeightsMsg,
     WireSpec,
 )
+from mapf.wire.seq import Stamp
 from mapf.world.grid import N_ACTIONS, N_FEATURES
 
 SPATIAL = (2, 3, 9, 9)  # k = 4, one team
-HEADER: dict[str, object] = {"producer": "host-1", "epoch": 1, "seq": 0}
+HEADER = Stamp(producer="host-1", epoch=1, seq=0)
+
+
+def _pack(bits: np.ndarray) -> np.ndarray:
+    # pack_spatial cannot reshape an empty batch (reshape(0, -1) is ambiguous).
+    if bits.shape[0] == 0:
+        return np.zeros((0, packed_nbytes(bits.shape[1:])), np.uint8)
+    return pack_spatial(bits)
 
 
 def packed_arrays(
@@ -32,11 +40,11 @@ def packed_arrays(
     """n random transitions, s and s′ bit-packed."""
     rng = np.random.default_rng(seed)
     return PackedArrays(
-        spatial=pack_spatial(rng.random((n, *spatial_shape)) < 0.2),
+        spatial=_pack(rng.random((n, *spatial_shape)) < 0.2),
         features=rng.random((n, N_FEATURES), dtype=np.float32),
         actions=rng.integers(0, N_ACTIONS, n),
         rewards=rng.normal(size=n).astype(np.float32),
-        next_spatial=pack_spatial(rng.random((n, *spatial_shape)) < 0.2),
+        next_spatial=_pack(rng.random((n, *spatial_shape)) < 0.2),
         next_features=rng.random((n, N_FEATURES), dtype=np.float32),
         dones=rng.random(n) < 0.1,
     )
@@ -46,7 +54,8 @@ def transitions(
     n: int = 128, spatial_shape: tuple[int, ...] = SPATIAL, seq: int = 0
 ) -> TransitionsMsg:
     return TransitionsMsg(
-        **{**HEADER, "seq": seq}, team="0", env="env-1", episode=3, step=7, global_step=1234,
+        **Stamp(producer="host-1", epoch=1, seq=seq), team="0", env="env-1", episode=3, step=7,
+        global_step=1234,
         spatial_shape=spatial_shape, batch=packed_arrays(n, spatial_shape, seed=seq),
     )
 

@@ -6,8 +6,17 @@ import threading
 import time
 from collections import defaultdict
 from dataclasses import dataclass
+from typing import TypedDict
 
 from mapf.wire.keys import check_id
+
+
+class Stamp(TypedDict):
+    """The header every Message carries: `Msg(**stamp, ...)`."""
+
+    producer: str
+    epoch: int
+    seq: int
 
 
 def new_epoch() -> int:
@@ -28,12 +37,12 @@ class Stamper:
         self._next: defaultdict[str, int] = defaultdict(int)
         self._lock = threading.Lock()
 
-    def stamp(self, stream: str = "") -> dict[str, object]:
+    def stamp(self, stream: str = "") -> Stamp:
         """{producer, epoch, seq} for the next message on `stream`: `Msg(**stamp, ...)`."""
         with self._lock:
             seq = self._next[stream]
             self._next[stream] = seq + 1
-        return {"producer": self.producer, "epoch": self.epoch, "seq": seq}
+        return Stamp(producer=self.producer, epoch=self.epoch, seq=seq)
 
 
 @dataclass
