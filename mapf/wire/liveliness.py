@@ -10,7 +10,10 @@ import zenoh
 
 
 def declare_alive(session: zenoh.Session, key: str) -> zenoh.LivelinessToken:
-    """A liveliness token on `key` (Keys.alive): gone < 1 s after this process dies."""
+    """A liveliness token on `key` (Keys.alive): gone < 1 s after this process dies.
+
+    Keep a reference: a dropped token is undeclared at once (unlike callback subscribers).
+    """
     return session.liveliness().declare_token(key)
 
 

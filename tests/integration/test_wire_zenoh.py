@@ -1,0 +1,189 @@
+"""Wire over a real zenoh router: bounded-queue puts, BLOCK weights, liveliness, queries."""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+import zenoh
+
+from mapf.wire.codec import Rejections, decode, encode
+from mapf.wire.examples import HEADER, transitions, weights
+from mapf.wire.keys import AGENT_WORKER, Keys
+from mapf.wire.liveliness import LivelinessWatcher, alive_now, declare_alive
+from mapf.wire.messages import CtlMsg, SampleReply, TransitionsMsg, WeightsMsg, WireSpec
+from mapf.wire.seq import SeqTracker, Stamp
+from mapf.wire.session import (
+    BoundedSubscriber,
+    Publishers,
+    QueryQueue,
+    Router,
+    SessionError,
+    free_tcp_endpoint,
+    open_session,
+    query,
+    wait_matching,
+)
+from mapf.wire.settings import ZenohSettings
+
+Open = Callable[[], zenoh.Session]
+
+
+def test_transitions_arrive_through_the_bounded_queue(open_client: Open, keys: Keys) -> None:
+    a, b = open_client(), open_client()
+    key = keys.replay_insert("0")
+    sub = BoundedSubscriber(b, key, maxsize=256)
+    pubs = Publishers(a)
+    assert wait_matching(pubs.get(key, block=True), 5)
+    sent = [transitions(128, seq=i) for i in range(50)]
+    for m in sent:
+        pubs.publish(key, m)
+    seqs, rej = SeqTracker(), Rejections()
+    got: list[TransitionsMsg] = []
+    while len(got) < len(sent):
+        r = sub.get(timeout=5)
+        assert r is not None, f"only {len(got)} of {len(sent)} arrived"
+        assert r.key == key
+        msg = rej.decode(TransitionsMsg, r.key, r.payload)
+        assert msg is not None
+        seqs.observe(msg.producer, msg.epoch, msg.seq, r.key)
+        got.append(msg)
+    assert [m.seq for m in got] == list(range(50))
+    assert np.array_equal(got[7].batch.spatial, sent[7].batch.spatial)
+    assert seqs.gaps == 0 and rej.total == 0 and sub.dropped == 0
+    pubs.close()
+    sub.close()
+
+
+def test_large_weights_arrive_with_block(open_client: Open, keys: Keys) -> None:
+    a, b = open_client(), open_client()
+    key = keys.weights("0", "w1")
+    spec = WireSpec(obs_dim=1000, n_actions=5, hidden=(512,))  # 515 k params: 2.06 MB
+    msg = weights(spec, seed=3)
+    payload = encode(msg)
+    assert len(payload) >= 2_000_000
+    sub = BoundedSubscriber(b, keys.team_weights("0"), maxsize=8)
+    pubs = Publishers(a)
+    assert wait_matching(pubs.get(key, block=WeightsMsg.BLOCK), 5)
+    for _ in range(3):
+        pubs.put(key, payload, block=True)
+    for _ in range(3):
+        r = sub.get(timeout=5)
+        assert r is not None and r.key == key
+        got = decode(WeightsMsg, r.payload)
+        assert got.checksum == msg.checksum and got.round == msg.round
+        assert np.array_equal(got.theta_sum, msg.theta_sum)
+    pubs.close()
+    sub.close()
+
+
+def test_a_full_queue_drops_and_counts(open_client: Open, keys: Keys) -> None:
+    a, b = open_client(), open_client()
+    key = keys.ctl("stop")
+    sub = BoundedSubscriber(b, keys.all_ctl(), maxsize=2)
+    pubs = Publishers(a)
+    assert wait_matching(pubs.get(key, block=True), 5)
+    for i in range(40):  # BLOCK, so none is lost on the way: every drop is the queue's
+        msg = CtlMsg(**Stamp(producer="p", epoch=1, seq=i), verb="stop")
+        pubs.put(key, encode(msg), block=True)
+    deadline = time.monotonic() + 5
+    while sub.received < 40 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert sub.received == 40
+    assert sub.dropped == 38 and sub.queue.qsize() == 2
+    assert [decode(CtlMsg, r.payload).seq for r in sub.drain()] == [0, 1]
+    pubs.close()
+    sub.close()
+
+
+def test_liveliness_token_appears_and_disappears(open_client: Open, keys: Keys) -> None:
+    watcher_session, worker = open_client(), open_client()
+    watcher = LivelinessWatcher(watcher_session, keys.service_alive(AGENT_WORKER))
+    key = keys.alive(AGENT_WORKER, "w1")
+    token = declare_alive(worker, key)
+    assert watcher.wait(lambda m: key in m, 5)
+    assert key in alive_now(watcher_session, keys.all_alive())
+    token.undeclare()
+    assert watcher.wait(lambda m: key not in m, 5)
+    # A token of a session that closes (a process that exits) goes too.
+    late = open_client()
+    late_token = declare_alive(late, keys.alive(AGENT_WORKER, "w2"))  # dropping it undeclares
+    assert watcher.wait(lambda m: keys.alive(AGENT_WORKER, "w2") in m, 5)
+    late.close()
+    assert watcher.wait(lambda m: not m, 5)
+    del late_token
+    events = watcher.poll()
+    assert events == []  # all were consumed by wait()
+    watcher.close()
+
+
+def test_history_reports_tokens_already_alive(open_client: Open, keys: Keys) -> None:
+    a, b = open_client(), open_client()
+    token = declare_alive(a, keys.alive("replay", "r1"))
+    time.sleep(0.2)
+    watcher = LivelinessWatcher(b, keys.all_alive(), history=True)
+    assert watcher.wait(lambda m: m == {keys.alive("replay", "r1")}, 5)
+    token.undeclare()
+    watcher.close()
+
+
+def test_query_answered_by_a_worker_thread(open_client: Open, keys: Keys) -> None:
+    server, client = open_client(), open_client()
+    key = keys.replay_sample("0")
+    qq = QueryQueue(server, key)
+    stop = threading.Event()
+
+    def serve() -> None:  # what the replay service's worker thread will do
+        while not stop.is_set():
+            q = qq.get(timeout=0.05)
+            if q is None:
+                continue
+            n = int(q.parameters.get("n") or 0)
+            if n > 100:
+                reply = SampleReply(**HEADER, team="0", status="not_yet", reason="below_min_size")
+            else:
+                batch = transitions(n).batch
+                reply = SampleReply(**HEADER, team="0", status="ok", size=n,
+                                    spatial_shape=(2, 3, 9, 9), batch=batch)
+            q.reply(key, encode(reply))
+            q.drop()
+
+    t = threading.Thread(target=serve, daemon=True)
+    t.start()
+    try:
+        time.sleep(0.2)  # let the queryable declaration reach the router
+        replies = query(client, f"{key}?n=16", timeout_s=5)
+        assert len(replies) == 1 and replies[0].kind == "reply"
+        ok = decode(SampleReply, replies[0].payload)
+        assert ok.status == "ok" and ok.batch is not None and len(ok.batch) == 16
+        (late,) = query(client, f"{key}?n=1000", timeout_s=5)
+        assert decode(SampleReply, late.payload).reason == "below_min_size"
+    finally:
+        stop.set()
+        t.join(2)
+        qq.close()
+
+
+def test_open_session_retries_until_the_router_is_up() -> None:
+    ep = free_tcp_endpoint()
+    routers: list[Router] = []
+    timer = threading.Timer(0.5, lambda: routers.append(Router(ep)))
+    timer.start()
+    try:
+        t0 = time.monotonic()
+        s = open_session(ZenohSettings(mode="client", connect=[ep]), timeout_s=10)
+        assert time.monotonic() - t0 >= 0.4
+        s.close()
+    finally:
+        timer.join()
+        for r in routers:
+            r.close()
+
+
+def test_open_session_gives_up_with_a_clear_error() -> None:
+    ep = free_tcp_endpoint()
+    with pytest.raises(SessionError, match="zenoh.open failed"):
+        open_session(ZenohSettings(mode="client", connect=[ep]), timeout_s=0.3)
