@@ -23,6 +23,7 @@ def _reason(payload: Any, model: type[Message] | str | None = None, **kw: Any) -
     try:
         decode(model, payload, **kw)
     except WireError as e:
+        assert e.reason in WireError.REASONS
         return e.reason
     raise AssertionError("decoded a malformed payload")
 
