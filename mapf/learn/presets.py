@@ -34,7 +34,7 @@ class TrainConfig(BaseModel):
     # At each θ⁻ round every slot moves this fraction of the way to θ⁻ (0 = the paper's fully
     # independent slots; 1 = FedAvg's reset). It bounds how far slots drift apart, which is
     # what keeps their mean a good network.
-    slot_pull: float = Field(0.0, ge=0, le=1)
+    slot_pull: float = Field(1.0, ge=0, le=1)
     chunk_slots: int = Field(64, ge=1)
     # Exploration: ε decays linearly per episode over the first eps_decay_episodes.
     eps_start: float = Field(0.5, ge=0, le=1)
@@ -63,7 +63,15 @@ PRESETS: dict[str, TrainConfig] = {
         min_replay=200, target_every=200, eps_decay_episodes=60, episodes=120,
         checkpoint_every=50, eval_episodes=20,
     ),
-    "small": TrainConfig(name="small"),
+    # Chosen by measurement on 2 CPU cores (README "Presets"): 8 slots train twice as many env
+    # steps per minute as 16 at equal or better completion.
+    "small": TrainConfig(
+        name="small", k=4, size_min=16, size_max=28, goals_min=4, goals_max=32, max_steps=100,
+        eval_size=24, slots=8, hidden=(128, 128), lr=5e-4, gamma=0.95, batch_size=32,
+        replay_capacity=200_000, min_replay=2_000, target_every=500, eps_start=0.5,
+        eps_end=0.01, eps_decay_episodes=250, episodes=2_000, checkpoint_every=100,
+        eval_episodes=100,
+    ),
     "paper": TrainConfig(
         name="paper", k=4, size_min=150, size_max=150, goals_min=50, goals_max=700,
         max_steps=500, eval_size=150, slots=700, hidden=(256, 256), lr=1e-4, gamma=0.9,
