@@ -35,7 +35,8 @@ def pack_spatial(spatial: np.ndarray) -> np.ndarray:
     """uint8 (n, nbytes): each row's bits (flattened, C order) packed big-endian, zero-padded."""
     if spatial.ndim < 1:
         raise ValueError("spatial must have a leading row axis")
-    flat = spatial.reshape(spatial.shape[0], -1)
+    # An explicit row length, so an empty batch (n = 0) packs to (0, nbytes) too.
+    flat = spatial.reshape(spatial.shape[0], spatial_bits(spatial.shape[1:]))
     if flat.dtype != np.bool_:
         flat = flat != 0
     return np.packbits(flat, axis=1)

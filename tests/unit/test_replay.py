@@ -207,3 +207,11 @@ def test_load_rejects_foreign_file(tmp_path: Path) -> None:
     np.savez(path, meta=np.array('{"format": "something-else"}'))
     with pytest.raises(ValueError, match="not a replay checkpoint"):
         ReplayTable.load(path)
+
+
+def test_empty_batch_packs_to_zero_rows() -> None:
+    from mapf.learn.inputs import pack_spatial, unpack_spatial
+
+    packed = pack_spatial(np.zeros((0, 2, 3, 9, 9), dtype=bool))
+    assert packed.shape == (0, 61) and packed.dtype == np.uint8
+    assert unpack_spatial(packed, (2, 3, 9, 9)).shape == (0, 2, 3, 9, 9)
