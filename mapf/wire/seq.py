@@ -92,3 +92,18 @@ class SeqTracker:
                 "seq_gaps": self.gaps, "seq_stale": self.stale,
                 "seq_reordered": self.reordered, "producer_restarts": self.restarts,
             }
+
+    def state(self) -> list[list[str | int]]:
+        """[producer, stream, epoch, seq] of the last message seen per stream (JSON-able).
+
+        A receiver that restarts (replay after a crash) restores it, so whatever was sent
+        while it was down, or received after its last checkpoint, shows up as gaps.
+        """
+        with self._lock:
+            return [[p, s, v.epoch, v.seq] for (p, s), v in self._last.items()]
+
+    def restore(self, state: list[list[str | int]]) -> None:
+        """Baselines from `state()`; counters stay as they are."""
+        with self._lock:
+            for producer, stream, epoch, seq in state:
+                self._last[(str(producer), str(stream))] = _Last(int(epoch), int(seq))

@@ -127,11 +127,18 @@ class BoundedSubscriber:
     the router drops the session. When the queue is full the sample is dropped and counted.
     """
 
-    def __init__(self, session: zenoh.Session, key_expr: str, maxsize: int = 1024) -> None:
+    def __init__(
+        self,
+        session: zenoh.Session,
+        key_expr: str,
+        maxsize: int = 1024,
+        wake: threading.Event | None = None,
+    ) -> None:
         self.key_expr = key_expr
         self.queue: queue.Queue[Received] = queue.Queue(maxsize)
         self._dropped = _Counter()
         self._received = _Counter()
+        self._wake = wake  # set on every sample: one event can wake a loop over many sources
         self._sub = session.declare_subscriber(key_expr, self._on_sample)
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
@@ -141,6 +148,8 @@ class BoundedSubscriber:
             self.queue.put_nowait(Received(str(sample.key_expr), sample.payload.to_bytes(), kind))
         except queue.Full:
             self._dropped.add()
+        if self._wake is not None:
+            self._wake.set()
 
     @property
     def dropped(self) -> int:
@@ -183,17 +192,32 @@ class QueryQueue:
     A full queue drops the query (the querier times out) and counts it.
     """
 
-    def __init__(self, session: zenoh.Session, key_expr: str, maxsize: int = 64) -> None:
+    def __init__(
+        self,
+        session: zenoh.Session,
+        key_expr: str,
+        maxsize: int = 64,
+        wake: threading.Event | None = None,
+    ) -> None:
         self.key_expr = key_expr
         self.queue: queue.Queue[zenoh.Query] = queue.Queue(maxsize)
         self._dropped = _Counter()
+        self._received = _Counter()
+        self._wake = wake
         self._qbl = session.declare_queryable(key_expr, self._on_query)
 
     def _on_query(self, q: zenoh.Query) -> None:
+        self._received.add()
         try:
             self.queue.put_nowait(q)
         except queue.Full:
-            self._dropped.add()
+            self._dropped.add()  # the dropped Query object finalises it: no reply, no hang
+        if self._wake is not None:
+            self._wake.set()
+
+    @property
+    def received(self) -> int:
+        return self._received.value
 
     @property
     def dropped(self) -> int:
@@ -210,11 +234,20 @@ class QueryQueue:
 
 
 def query(
-    session: zenoh.Session, selector: str, *, payload: bytes | None = None, timeout_s: float = 1.0
+    session: zenoh.Session,
+    selector: str,
+    *,
+    payload: bytes | None = None,
+    timeout_s: float = 1.0,
+    all_targets: bool = False,
 ) -> list[Received]:
-    """All replies to a get (kind 'reply' or 'error'), collected until the timeout or the end."""
+    """All replies to a get (kind 'reply' or 'error'), collected until the timeout or the end.
+
+    `all_targets` asks every matching queryable (a wildcard over many services), not one.
+    """
     out: list[Received] = []
-    for reply in session.get(selector, payload=payload, timeout=timeout_s):
+    target = zenoh.QueryTarget.ALL if all_targets else None
+    for reply in session.get(selector, payload=payload, timeout=timeout_s, target=target):
         if reply.ok is not None:
             out.append(Received(str(reply.ok.key_expr), reply.ok.payload.to_bytes(), "reply"))
         elif reply.err is not None:

@@ -32,6 +32,7 @@ ENV_PREFIX = "MAPF_"
 NESTED = "__"
 DEFAULT_ROUTER = "tcp/127.0.0.1:7447"
 _ENDPOINT = re.compile(r"^[a-z][a-z0-9+-]*/\S+$")
+_SOURCE_FIELD = re.compile(r'for field "([A-Za-z0-9_]+)"')
 
 
 class SettingsError(ValueError):
@@ -182,7 +183,9 @@ def load_settings(model_cls: type[S], argv_overrides: Mapping[str, Any] | None =
             lines.append(f"{where}: {_describe(err)}")
         raise SettingsError("invalid settings:\n  " + "\n  ".join(lines)) from None
     except _SourceError as e:  # a variable pydantic-settings could not even parse (bad JSON)
-        raise SettingsError(f"invalid settings: {e}") from None
+        m = _SOURCE_FIELD.search(str(e))
+        where = f"{env_var((m.group(1),))}: " if m else ""
+        raise SettingsError(f"invalid settings:\n  {where}{e}") from None
 
 
 def zenoh_config(settings: ZenohSettings | ServiceSettings) -> zenoh.Config:

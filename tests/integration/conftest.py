@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import shutil
+import tempfile
 import uuid
 from collections.abc import Callable, Iterator
+from pathlib import Path
 
 import pytest
 import zenoh
@@ -11,6 +14,7 @@ import zenoh
 from mapf.wire.keys import Keys
 from mapf.wire.session import Router, open_session
 from mapf.wire.settings import ZenohSettings
+from tests.integration.services_helpers import Monitor, Services
 
 
 @pytest.fixture(scope="session")
@@ -42,3 +46,35 @@ def open_client(router_endpoint: str) -> Iterator[Callable[[], zenoh.Session]]:
 def keys() -> Keys:
     """Keys of a run name no other test uses, so tests never see each other's traffic."""
     return Keys(f"wiretest-{uuid.uuid4().hex[:8]}")
+
+
+@pytest.fixture
+def services(
+    router_endpoint: str, keys: Keys, request: pytest.FixtureRequest
+) -> Iterator[Services]:
+    """Starts `python -m services.X` against the router; every process is killed afterwards.
+
+    Logs and checkpoints go to a fresh /tmp/svc_* directory: removed if the test passed, else
+    kept and the log tails printed (pytest shows them with the failure).
+    """
+    svc = Services(router_endpoint, keys, Path(tempfile.mkdtemp(prefix="svc_", dir="/tmp")))
+    failed_before = request.session.testsfailed
+    try:
+        yield svc
+    finally:
+        svc.close()
+        if request.session.testsfailed == failed_before:
+            shutil.rmtree(svc.tmp, ignore_errors=True)
+        else:
+            for p in svc.procs:
+                print(f"---- {p.id} (rc {p.popen.returncode}) {p.log}\n{p.output()[-3000:]}")
+
+
+@pytest.fixture
+def monitor(open_client: Callable[[], zenoh.Session], keys: Keys) -> Iterator[Monitor]:
+    """Metrics, episode results and liveliness of the test's run, seen from a client session."""
+    mon = Monitor(open_client(), keys)
+    try:
+        yield mon
+    finally:
+        mon.close()

@@ -1,0 +1,197 @@
+"""replay: a team's central ReplayTable behind insert (put), sample and info (queryables)."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import zenoh
+from pydantic import Field, model_validator
+
+from mapf.learn.replay import ReplayTable, SampleToInsertRatio
+from mapf.learn.runner import world_config
+from mapf.wire.codec import encode
+from mapf.wire.keys import REPLAY
+from mapf.wire.messages import PackedArrays, ReplayInfo, SampleReply, TransitionsMsg
+from mapf.world.grid import N_FEATURES, n_channels
+from services.common import Shell
+from services.replay import checkpoint
+from services.settings import PresetSettings
+
+INSERTS_PER_PASS = 256  # bound one pass over the insert queue so queries are never starved
+
+
+class ReplaySettings(PresetSettings):
+    """MAPF_* settings of the replay service (see docs/services.md)."""
+
+    capacity: int | None = Field(None, ge=1)  # default: the preset's replay_capacity
+    min_size: int | None = Field(None, ge=1)  # default: the preset's min_replay
+    samples_per_insert: float | None = Field(None, gt=0)  # None: no rate limiter
+    error_buffer: float | None = Field(None, gt=0)  # default: 4096 × max(1, SPI)
+    max_sample: int = Field(65_536, ge=1)  # largest n a sample query may ask for
+    insert_queue: int = Field(4096, ge=1)
+    checkpoint_dir: Path | None = None  # None: no checkpoints, nothing restored
+    checkpoint_every_s: float = Field(60.0, gt=0)
+
+    @model_validator(mode="after")
+    def _limiter_fits(self) -> ReplaySettings:
+        self.limiter()  # raises ValueError (named by load_settings) if inconsistent
+        return self
+
+    def limiter(self) -> SampleToInsertRatio | None:
+        if self.samples_per_insert is None:
+            return None
+        spi = self.samples_per_insert
+        buf = self.error_buffer if self.error_buffer is not None else 4096 * max(1.0, spi)
+        return SampleToInsertRatio(spi, self.min_size or self.train_config().min_replay, buf)
+
+
+class ReplayService:
+    """The main loop owns the table: inserts and queries are handled on one thread, in turn."""
+
+    def __init__(self, s: ReplaySettings, shell: Shell) -> None:
+        self.s, self.shell = s, shell
+        self.cfg = s.train_config()
+        self.team = s.team
+        self.min_size = s.min_size or self.cfg.min_replay
+        self.table = self._open_table()
+        k = shell.keys
+        self.sample_key, self.info_key = k.replay_sample(s.team), k.replay_info(s.team)
+        self.inserts = shell.subscribe("insert", k.replay_insert(s.team), s.insert_queue)
+        self.samples = shell.queryable("sample", self.sample_key)
+        self.infos = shell.queryable("info", self.info_key)
+        self.next_checkpoint = time.monotonic() + s.checkpoint_every_s
+        shell.add_gauges(lambda: {
+            "size": self.table.size, "inserts": self.table.inserts,
+            "samples": self.table.samples,
+        })
+
+    def _open_table(self) -> ReplayTable:
+        side = 2 * world_config(self.cfg).k + 1
+        shape = (2, n_channels(1), side, side)
+        if self.s.checkpoint_dir is not None:
+            got = checkpoint.restore(self.s.checkpoint_dir, self.s.limiter())
+            if got is not None:
+                if got.table.spatial_shape != shape or got.table.n_features != N_FEATURES:
+                    raise SystemExit(f"{got.path}: observation shape differs from the preset's")
+                self.shell.seqs.restore(got.seq_state)
+                self.shell.log.info("restored %d transitions from %s", got.table.size, got.path)
+                self.shell.counters.set("restored", got.table.size)
+                return got.table
+        capacity = self.s.capacity or self.cfg.replay_capacity
+        return ReplayTable(capacity, shape, N_FEATURES, seed=self.cfg.seed,
+                           limiter=self.s.limiter())
+
+    def run(self) -> int:
+        self.shell.ready()
+        while not self.shell.stopping:
+            self.shell.wait(0.2)
+            verbs = self.shell.poll_ctl()
+            self.insert_queued()
+            self.answer_queries()
+            if "checkpoint" in verbs or time.monotonic() >= self.next_checkpoint:
+                self.checkpoint()
+        self.checkpoint()  # a clean stop loses nothing
+        return 0
+
+    # ---- insert ----------------------------------------------------------------------------
+    def insert_queued(self) -> None:
+        for r in self.inserts.drain(INSERTS_PER_PASS):
+            msg = self.shell.decode(TransitionsMsg, r)
+            if msg is not None:
+                self.insert(r.key, msg)
+        if self.inserts.queue.qsize():
+            self.shell.wake.set()  # more left: come straight back after the queries
+
+    def insert(self, key: str, msg: TransitionsMsg) -> None:
+        n = len(msg.batch)
+        if msg.team != self.team:
+            return self.shell.reject(key, "wrong_team", f"team {msg.team!r}")
+        if tuple(msg.spatial_shape) != self.table.spatial_shape or (
+            msg.batch.features.shape[1] != self.table.n_features
+        ):
+            return self.shell.reject(key, "wrong_shape", f"spatial {list(msg.spatial_shape)}")
+        if n == 0:
+            return None
+        if not self.table.can_insert(n):
+            self.shell.counters.inc("insert_refused", n)
+            return None
+        self.table.insert_packed(msg.batch.packed())
+        self.shell.counters.inc("transitions_inserted", n)
+        return None
+
+    # ---- queries ---------------------------------------------------------------------------
+    def answer_queries(self) -> None:
+        while (q := self.infos.get(timeout=0)) is not None:
+            self._reply(q, self.info_key, encode(self.info()))
+        while (q := self.samples.get(timeout=0)) is not None:
+            n = _parse_n(q, self.s.max_sample)
+            if n is None:
+                self.shell.reject(self.sample_key, "bad_query", str(q.selector))
+                q.reply_err(f"n must be an int in [1, {self.s.max_sample}]".encode())
+                q.drop()
+                continue
+            self._reply(q, self.sample_key, encode(self.sample(n)))
+
+    def _reply(self, q: zenoh.Query, key: str, payload: bytes) -> None:
+        try:
+            q.reply(key, payload)
+        finally:
+            q.drop()
+
+    def sample(self, n: int) -> SampleReply:
+        """A batch of n, or "not yet" with the reason: never makes the querier wait."""
+        t = self.table
+        stamp = self.shell.stamp(self.sample_key)
+        if t.size < self.min_size:
+            self.shell.counters.inc("not_yet.below_min_size")
+            return SampleReply(**stamp, team=self.team, size=t.size, status="not_yet",
+                               reason="below_min_size",
+                               detail=f"size {t.size} < min {self.min_size}")
+        if not t.can_sample(n):
+            self.shell.counters.inc("not_yet.rate_limited")
+            return SampleReply(**stamp, team=self.team, size=t.size, status="not_yet",
+                               reason="rate_limited",
+                               detail=f"inserts {t.inserts}, samples {t.samples}")
+        batch = PackedArrays.of(t.sample_packed(n))
+        self.shell.counters.inc("sampled_batches")
+        return SampleReply(**stamp, team=self.team, size=t.size, status="ok",
+                           spatial_shape=t.spatial_shape, batch=batch)
+
+    def info(self) -> ReplayInfo:
+        t = self.table
+        return ReplayInfo(
+            **self.shell.stamp(self.info_key), team=self.team, size=t.size,
+            capacity=t.capacity, inserts=t.inserts, samples=t.samples,
+            samples_per_insert=t.limiter.samples_per_insert if t.limiter else None,
+            min_size_to_sample=self.min_size, rejected=self.shell.rejections.total,
+            seq_gaps=self.shell.seqs.gaps,
+            insert_refused=int(self.shell.counters.get("insert_refused")),
+            spatial_shape=t.spatial_shape, n_features=t.n_features,
+        )
+
+    # ---- checkpoints -----------------------------------------------------------------------
+    def checkpoint(self) -> None:
+        self.next_checkpoint = time.monotonic() + self.s.checkpoint_every_s
+        if self.s.checkpoint_dir is None:
+            return
+        t0 = time.monotonic()
+        path = checkpoint.save(self.s.checkpoint_dir, self.table, self.shell.seqs.state())
+        self.shell.counters.inc("checkpoints")
+        self.shell.counters.set("checkpoint_s", round(time.monotonic() - t0, 3))
+        self.shell.log.info("checkpoint %s (%d transitions)", path.name, self.table.size)
+
+
+def _parse_n(q: zenoh.Query, limit: int) -> int | None:
+    raw = q.parameters.get("n")
+    if raw is None or not raw.isdigit():
+        return None
+    n = int(raw)
+    return n if 1 <= n <= limit else None
+
+
+def run(settings: ReplaySettings, shell: Shell) -> int:
+    return ReplayService(settings, shell).run()
+
+
+SERVICE = REPLAY

@@ -1,0 +1,59 @@
+"""Settings the services share beyond ServiceSettings: the training preset with overrides, torch."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pydantic import Field, ValidationError, ValidationInfo, field_validator
+
+from mapf.learn.presets import TrainConfig, get_preset
+from mapf.wire.settings import ServiceSettings
+
+
+def _brief(e: ValidationError) -> str:
+    errs = e.errors(include_url=False)
+    return "; ".join(
+        f"{'.'.join(map(str, x['loc'])) or 'preset'}: {str(x['msg']).removeprefix('Value error, ')}"
+        for x in errs[:3]
+    )
+
+
+class PresetSettings(ServiceSettings):
+    """A service that needs the team's TrainConfig: MAPF_PRESET plus MAPF_PRESET_OVERRIDES.
+
+    MAPF_PRESET_OVERRIDES is a JSON object of TrainConfig fields, e.g. '{"lr": 1e-3,
+    "target_every": 100}'. Every service of a run must get the same preset and overrides:
+    the averager's θ⁻ version 0 and the workers' initial weights come from them.
+    """
+
+    preset_overrides: dict[str, Any] = Field(default_factory=dict)
+
+    @field_validator("preset_overrides")
+    @classmethod
+    def _valid_overrides(cls, v: dict[str, Any], info: ValidationInfo) -> dict[str, Any]:
+        preset = info.data.get("preset")
+        if preset is None:  # the preset itself is invalid and reported on its own
+            return v
+        unknown = sorted(set(v) - set(TrainConfig.model_fields))
+        if unknown:
+            raise ValueError(f"unknown preset field(s) {', '.join(unknown)}")
+        try:
+            TrainConfig.model_validate({**get_preset(preset).model_dump(), **v})
+        except ValidationError as e:
+            raise ValueError(_brief(e)) from None
+        return v
+
+    def train_config(self) -> TrainConfig:
+        """The preset with the overrides applied (validated at load time)."""
+        base = get_preset(self.preset).model_dump()
+        return TrainConfig.model_validate({**base, **self.preset_overrides})
+
+
+class TorchSettings(PresetSettings):
+    """A service that runs torch: how many threads it may use.
+
+    One thread by default: two torch threads per process collapse when several processes
+    share two cores (measured, NOTES).
+    """
+
+    torch_threads: int = Field(1, ge=1, le=1024)

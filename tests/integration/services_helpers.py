@@ -1,0 +1,145 @@
+"""Helpers for service tests: start `python -m services.X` subprocesses, watch their metrics."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TypeVar
+
+import zenoh
+
+from mapf.wire.codec import decode
+from mapf.wire.keys import Keys
+from mapf.wire.liveliness import LivelinessWatcher
+from mapf.wire.messages import MetricsMsg
+from mapf.wire.session import BoundedSubscriber
+
+ROOT = Path(__file__).resolve().parents[2]
+T = TypeVar("T")
+
+
+def wait_until(pred: Callable[[], T], timeout_s: float, what: str, step_s: float = 0.05) -> T:
+    """pred()'s first truthy value, polling; AssertionError naming `what` after the timeout."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        value = pred()
+        if value:
+            return value
+        if time.monotonic() >= deadline:
+            raise AssertionError(f"timed out after {timeout_s}s waiting for {what}")
+        time.sleep(step_s)
+
+
+@dataclass
+class Proc:
+    service: str
+    id: str
+    popen: subprocess.Popen[bytes]
+    log: Path
+
+    def output(self) -> str:
+        return self.log.read_text(errors="replace") if self.log.exists() else ""
+
+
+@dataclass
+class Services:
+    """Starts services against the test router; `close` always kills what is left."""
+
+    endpoint: str
+    keys: Keys
+    tmp: Path
+    base_env: dict[str, str] = field(default_factory=dict)
+    procs: list[Proc] = field(default_factory=list)
+
+    def env(self, service_id: str, **extra: Any) -> dict[str, str]:
+        env = {k: v for k, v in os.environ.items() if not k.startswith("MAPF_")}
+        env.update({
+            "MAPF_RUN": self.keys.run, "MAPF_ZENOH__MODE": "client",
+            "MAPF_ZENOH__CONNECT": self.endpoint, "MAPF_PRESET": "tiny",
+            "MAPF_SERVICE_ID": service_id, "MAPF_METRICS_INTERVAL_S": "0.5",
+            "MAPF_TORCH_THREADS": "1", "OMP_NUM_THREADS": "1", "PYTHONUNBUFFERED": "1",
+        })
+        env.update(self.base_env)
+        env.update({f"MAPF_{k.upper()}": str(v) for k, v in extra.items()})
+        return env
+
+    def start(self, service: str, service_id: str | None = None, **extra: Any) -> Proc:
+        sid = service_id or f"{service}-{len(self.procs)}"
+        log = self.tmp / f"{sid}.log"
+        with log.open("ab") as fh:
+            popen = subprocess.Popen(
+                [sys.executable, "-m", f"services.{service}"], cwd=ROOT,
+                env=self.env(sid, **extra), stdout=fh, stderr=subprocess.STDOUT,
+            )
+        proc = Proc(service, sid, popen, log)
+        self.procs.append(proc)
+        return proc
+
+    def stop(self, proc: Proc, sig: int = signal.SIGTERM, timeout_s: float = 10) -> int:
+        if proc.popen.poll() is None:
+            proc.popen.send_signal(sig)
+        try:
+            return proc.popen.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.popen.kill()
+            proc.popen.wait(5)
+            raise AssertionError(f"{proc.id} did not stop within {timeout_s}s") from None
+
+    def close(self) -> None:
+        for p in self.procs:
+            if p.popen.poll() is None:
+                p.popen.kill()
+                p.popen.wait(5)
+
+
+class Monitor:
+    """The test's view of a run: latest metrics per (service, id), episode results, tokens."""
+
+    def __init__(self, session: zenoh.Session, keys: Keys) -> None:
+        self.keys = keys
+        self.sub = BoundedSubscriber(session, keys.all_metrics(), maxsize=100_000)
+        self.alive = LivelinessWatcher(session, keys.all_alive())
+        self.latest: dict[tuple[str, str], MetricsMsg] = {}
+        self.episodes: list[tuple[str, dict[str, Any]]] = []
+
+    def poll(self) -> None:
+        for r in self.sub.drain():
+            m = decode(MetricsMsg, r.payload)
+            self.latest[(m.service, m.id)] = m
+            if m.episode_result is not None:
+                self.episodes.append((m.id, dict(m.episode_result)))
+
+    def counters(self, service: str, id: str) -> dict[str, int | float]:
+        self.poll()
+        m = self.latest.get((service, id))
+        return dict(m.counters) if m is not None else {}
+
+    def counter(self, service: str, id: str, name: str) -> int | float:
+        return self.counters(service, id).get(name, 0)
+
+    def wait_alive(self, service: str, id: str, timeout_s: float = 30) -> None:
+        key = self.keys.alive(service, id)
+        assert self.alive.wait(lambda m: key in m, timeout_s), f"{service}/{id} never came up"
+
+    def wait_gone(self, service: str, id: str, timeout_s: float = 15) -> None:
+        key = self.keys.alive(service, id)
+        assert self.alive.wait(lambda m: key not in m, timeout_s), f"{service}/{id} still alive"
+
+    def wait_counter(
+        self, service: str, id: str, name: str, at_least: float, timeout_s: float = 30
+    ) -> float:
+        wait_until(
+            lambda: self.counter(service, id, name) >= at_least,
+            timeout_s, f"{service}/{id} {name} >= {at_least} (now {self.counters(service, id)})",
+        )
+        return self.counter(service, id, name)
+
+    def close(self) -> None:
+        self.sub.close()
+        self.alive.close()
