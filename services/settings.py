@@ -57,3 +57,9 @@ class TorchSettings(PresetSettings):
     """
 
     torch_threads: int = Field(1, ge=1, le=1024)
+
+    def apply_torch(self) -> None:
+        """Set torch's intra-op thread count for this process (call once, before any work)."""
+        import torch
+
+        torch.set_num_threads(self.torch_threads)

@@ -1,0 +1,9 @@
+"""`python -m services.target_averager`: θ⁻ = slot-weighted mean of the team's workers."""
+
+import sys
+
+from services.common import service_main
+from services.target_averager.service import SERVICE, AveragerSettings, run
+
+if __name__ == "__main__":
+    sys.exit(service_main(SERVICE, AveragerSettings, run))

@@ -1,0 +1,150 @@
+"""target_averager: closes θ⁻ rounds from workers' partial sums; broadcasts and serves θ⁻."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from pydantic import Field
+
+from mapf.learn.averaging import slot_weighted_mean
+from mapf.learn.ensemble import init_flat
+from mapf.learn.runner import net_spec
+from mapf.wire.arrays import crc32
+from mapf.wire.codec import encode
+from mapf.wire.keys import AGENT_WORKER, TARGET_AVERAGER
+from mapf.wire.liveliness import LivelinessWatcher
+from mapf.wire.messages import TargetMsg, WeightsMsg, WireSpec
+from services.common import Shell
+from services.settings import TorchSettings
+
+
+class AveragerSettings(TorchSettings):
+    """MAPF_* settings of the target averager (see docs/services.md)."""
+
+    # A round closes when every worker live at its first weights has sent, or this long after.
+    round_deadline_s: float = Field(5.0, gt=0)
+    weights_queue: int = Field(64, ge=1)
+
+
+@dataclass
+class Round:
+    number: int
+    opened: float  # monotonic time of its first weights
+    expected: set[str]  # agent workers alive then: a worker joining later is not waited for
+    sums: dict[str, tuple[np.ndarray, int]] = field(default_factory=dict)
+
+
+class TargetAverager:
+    """Rounds r = env_step // τ; θ⁻ version r = slot-weighted mean of the sums received for r."""
+
+    def __init__(self, s: AveragerSettings, shell: Shell) -> None:
+        self.s, self.shell = s, shell
+        cfg = s.train_config()
+        spec = net_spec(cfg)
+        self.spec = WireSpec.of(spec)
+        self.team = s.team
+        self.key = shell.keys.target(s.team)
+        self.rounds: dict[int, Round] = {}
+        self.members = LivelinessWatcher(shell.session, shell.keys.service_alive(AGENT_WORKER))
+        shell.on_close(self.members)
+        # Version 0 is the common initial network every worker starts from (DESIGN §4).
+        self.target = self._target_msg(0, init_flat(spec, cfg.seed).numpy(), [], 1)
+        self.target_payload = encode(self.target)
+        self.weights = shell.subscribe("weights", shell.keys.team_weights(s.team), s.weights_queue)
+        self.queries = shell.queryable("target", self.key)
+        shell.add_gauges(lambda: {
+            "version": self.target.version, "contributors": len(self.target.contributors),
+            "target_slots": self.target.slot_count, "live_workers": len(self.live()),
+            "pending_rounds": len(self.rounds),
+        })
+
+    def live(self) -> set[str]:
+        return {k.rsplit("/", 1)[-1] for k in self.members.members()}
+
+    def run(self) -> int:
+        self.shell.ready()
+        while not self.shell.stopping:
+            self.shell.wait(0.1)  # liveliness and deadlines are polled: wake at least this often
+            self.shell.poll_ctl()
+            for r in self.weights.drain():
+                msg = self.shell.decode(WeightsMsg, r)
+                if msg is not None:
+                    self.add(r.key, msg)
+            self.close_ready_rounds()
+            while (q := self.queries.get(timeout=0)) is not None:
+                try:
+                    q.reply(self.key, self.target_payload)
+                finally:
+                    q.drop()
+        return 0
+
+    def add(self, key: str, msg: WeightsMsg) -> None:
+        parsed = self.shell.keys.parse(key)
+        worker = parsed.worker if parsed is not None else None
+        if worker is None or msg.team != self.team:
+            return self.shell.reject(key, "wrong_team", f"team {msg.team!r}")
+        if msg.spec != self.spec:
+            return self.shell.reject(key, "wrong_spec", f"spec {msg.spec!r}")
+        if msg.round <= self.target.version:
+            self.shell.counters.inc("stale_weights")
+            return None
+        rnd = self.rounds.get(msg.round)
+        if rnd is None:
+            rnd = self.rounds[msg.round] = Round(msg.round, time.monotonic(), self.live())
+        if worker in rnd.sums:
+            self.shell.counters.inc("duplicate_weights")
+        rnd.sums[worker] = (msg.theta_sum, msg.slot_count)
+        self.shell.counters.inc("weights_received")
+        return None
+
+    def close_ready_rounds(self) -> None:
+        """Close the newest ready round; older open rounds are superseded by it."""
+        now, live = time.monotonic(), self.live()
+        ready = [
+            r for r in self.rounds.values()
+            if not ((r.expected & live) - set(r.sums))
+            or now - r.opened >= self.s.round_deadline_s
+        ]
+        if not ready:
+            return
+        newest = max(ready, key=lambda r: r.number)
+        for n in [n for n in self.rounds if n <= newest.number]:
+            rnd = self.rounds.pop(n)
+            if rnd is not newest:
+                self.shell.counters.inc("rounds_superseded")
+        if (newest.expected & live) - set(newest.sums):
+            self.shell.counters.inc("rounds_by_deadline")
+        self.broadcast(newest)
+
+    def broadcast(self, rnd: Round) -> None:
+        workers = sorted(rnd.sums)
+        sums = [torch.from_numpy(np.array(rnd.sums[w][0])) for w in workers]
+        counts = [rnd.sums[w][1] for w in workers]
+        theta = slot_weighted_mean(sums, counts).numpy()
+        self.target = self._target_msg(rnd.number, theta, workers, sum(counts))
+        self.target_payload = encode(self.target)
+        self.shell.pubs.put(self.key, self.target_payload, block=True)
+        self.shell.counters.inc("rounds_closed")
+        self.shell.log.info(
+            "θ⁻ v%d from %s (%d slots)", rnd.number, ", ".join(workers), sum(counts)
+        )
+
+    def _target_msg(
+        self, version: int, theta: np.ndarray, workers: list[str], slots: int
+    ) -> TargetMsg:
+        theta = np.ascontiguousarray(theta, dtype=np.float32)
+        return TargetMsg(
+            **self.shell.stamp(self.key), team=self.team, version=version, theta=theta,
+            spec=self.spec, checksum=crc32(theta), contributors=workers, slot_count=slots,
+        )
+
+
+def run(settings: AveragerSettings, shell: Shell) -> int:
+    settings.apply_torch()
+    return TargetAverager(settings, shell).run()
+
+
+SERVICE = TARGET_AVERAGER
