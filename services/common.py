@@ -31,6 +31,7 @@ from mapf.wire.settings import ServiceSettings, SettingsError, load_settings
 
 EXIT_SETTINGS = 2  # a bad MAPF_ variable: the service never starts
 EXIT_NO_ROUTER = 3
+SLOTS = "slots"  # agent workers' metrics counter holding their slot count (the env reads it)
 S = TypeVar("S", bound=ServiceSettings)
 M = TypeVar("M", bound=Message)
 Gauges = Callable[[], Mapping[str, int | float]]

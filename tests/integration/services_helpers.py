@@ -102,7 +102,7 @@ class Monitor:
     """The test's view of a run: latest metrics per (service, id), episode results, tokens."""
 
     def __init__(self, session: zenoh.Session, keys: Keys) -> None:
-        self.keys = keys
+        self.session, self.keys = session, keys  # held: a dropped session closes
         self.sub = BoundedSubscriber(session, keys.all_metrics(), maxsize=100_000)
         self.alive = LivelinessWatcher(session, keys.all_alive())
         self.latest: dict[tuple[str, str], MetricsMsg] = {}

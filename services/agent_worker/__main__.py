@@ -1,0 +1,9 @@
+"""`python -m services.agent_worker`: a shard of the team's agent networks."""
+
+import sys
+
+from services.agent_worker.service import SERVICE, AgentSettings, run
+from services.common import service_main
+
+if __name__ == "__main__":
+    sys.exit(service_main(SERVICE, AgentSettings, run))

@@ -1,0 +1,77 @@
+"""Per env: complete last step's transitions from an ObsMsg, then act for the bodies still going."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mapf.learn.acting import PendingTransitions
+from mapf.learn.inputs import unpack_spatial
+from mapf.learn.replay import TransitionBatch
+from mapf.learn.team import SlotTeam
+from mapf.wire.messages import ObsMsg, PackedArrays
+
+
+@dataclass
+class EnvState:
+    """What this worker holds for one env: the (s, a) of its bodies at (episode, step)."""
+
+    episode: int = -1
+    step: int = -1
+    pending: PendingTransitions = field(default_factory=PendingTransitions)
+
+
+def _by_body(rows: np.ndarray, body_ids: np.ndarray, size: int) -> np.ndarray:
+    """`rows` (one per listed body) scattered into an array indexed by body id."""
+    out = np.zeros((size, *rows.shape[1:]), dtype=rows.dtype)
+    out[body_ids] = rows
+    return out
+
+
+def complete(state: EnvState, msg: ObsMsg) -> tuple[PackedArrays | None, int]:
+    """(the finished transitions, how many held ones had to be discarded).
+
+    Held (s, a) complete only with the very next step of the same episode, and only if the
+    message lists every held body: after a lost message, s′ would belong to another step.
+    """
+    held = state.pending.bodies
+    if held.size == 0:
+        return None, 0
+    follows = msg.episode == state.episode and msg.step == state.step + 1
+    if not follows or not np.isin(held, msg.body_ids).all():
+        state.pending.clear()
+        return None, int(held.size)
+    size = int(max(held.max(), msg.body_ids.max())) + 1
+    # The pending rows hold s still bit-packed (the wire and replay form), so s′ is passed
+    # packed too: PendingTransitions only indexes, it never looks inside the rows.
+    batch: TransitionBatch | None = state.pending.complete(
+        _by_body(msg.obs, msg.body_ids, size),
+        _by_body(msg.features, msg.body_ids, size),
+        _by_body(msg.rewards, msg.body_ids, size),
+        _by_body(msg.dones, msg.body_ids, size),
+    )
+    if batch is None:
+        return None, 0
+    return PackedArrays(
+        spatial=batch.spatial, features=batch.features, actions=batch.actions,
+        rewards=batch.rewards, next_spatial=batch.next_spatial,
+        next_features=batch.next_features, dones=batch.dones,
+    ), 0
+
+
+def act(
+    state: EnvState, msg: ObsMsg, team: SlotTeam, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """(body ids, actions) for the message's bodies that are not done; holds their (s, a)."""
+    state.episode, state.step = msg.episode, msg.step
+    going = ~msg.dones
+    bodies = msg.body_ids[going]
+    if msg.episode_done or bodies.size == 0:
+        state.pending.clear()
+        return bodies[:0], np.zeros(0, dtype=np.int64)
+    packed, features = msg.obs[going], msg.features[going]
+    spatial = unpack_spatial(packed, msg.spatial_shape)
+    actions = team.act(msg.slots[going], spatial, features, msg.epsilon, rng)
+    state.pending.hold(bodies, packed, features, actions)
+    return bodies, actions

@@ -1,0 +1,196 @@
+"""agent_worker: a shard of a team's slot networks acting for env bodies and learning."""
+
+from __future__ import annotations
+
+import time
+import zlib
+
+import numpy as np
+import torch
+from pydantic import Field, field_validator
+
+from mapf.learn.runner import net_spec, world_config
+from mapf.learn.team import SlotTeam
+from mapf.wire.arrays import crc32
+from mapf.wire.keys import AGENT_WORKER
+from mapf.wire.messages import (
+    ActMsg,
+    ObsMsg,
+    PackedArrays,
+    TargetMsg,
+    TransitionsMsg,
+    WeightsMsg,
+    WireSpec,
+)
+from mapf.wire.session import query
+from mapf.world.grid import n_channels
+from services.agent_worker.acting import EnvState, act, complete
+from services.agent_worker.training import Trainer
+from services.common import SLOTS, Shell
+from services.settings import TorchSettings
+
+
+class AgentSettings(TorchSettings):
+    """MAPF_* settings of an agent worker (see docs/services.md)."""
+
+    slots: int | None = Field(None, ge=1)  # default: the preset's slots
+    device: str = "cpu"
+    seed: int | None = None  # acting rng; default: preset seed + crc32(service id)
+    target_wait_s: float = Field(5.0, ge=0)  # at start: how long to try fetching θ⁻
+    sample_timeout_s: float = Field(2.0, gt=0)
+    not_yet_backoff_s: float = Field(0.2, ge=0)
+    obs_queue: int = Field(256, ge=1)
+
+    @field_validator("device")
+    @classmethod
+    def _device(cls, v: str) -> str:
+        if v != "cpu" and v != "cuda" and not v.startswith("cuda:"):
+            raise ValueError(f"choose cpu, cuda or cuda:N (got {v!r})")
+        if v.startswith("cuda") and not torch.cuda.is_available():
+            raise ValueError(f"{v}: CUDA is not available on this machine")
+        return v
+
+
+class AgentWorker:
+    """Obs in → transitions to the replay, actions back at once → then train; θ⁻ rounds."""
+
+    def __init__(self, s: AgentSettings, shell: Shell) -> None:
+        self.s, self.shell = s, shell
+        self.cfg = s.train_config()
+        spec = net_spec(self.cfg)
+        self.spec = WireSpec.of(spec)
+        self.team = SlotTeam(self.cfg, spec, s.slots or self.cfg.slots, device=s.device)
+        seed = s.seed if s.seed is not None else self.cfg.seed + zlib.crc32(shell.id.encode())
+        self.rng = np.random.default_rng(seed)
+        k = shell.keys
+        self.insert_key = k.replay_insert(s.team)
+        self.weights_key = k.weights(s.team, shell.id)
+        self.envs: dict[str, EnvState] = {}
+        self.last_round: int | None = None
+        self.trainer = Trainer(shell, self.team, s.sample_timeout_s, s.not_yet_backoff_s)
+        self.obs = shell.subscribe("obs", k.obs_for_worker(shell.id), s.obs_queue)
+        self.targets = shell.subscribe("target", k.target(s.team), maxsize=8)
+        shell.add_gauges(lambda: {
+            SLOTS: self.team.n_slots, "target_version": self.team.target_version,
+            "last_round": -1 if self.last_round is None else self.last_round,
+        })
+
+    def run(self) -> int:
+        self.fetch_target()
+        self.shell.ready()
+        while not self.shell.stopping:
+            self.shell.wait(0 if self.trainer.can_train else 0.05)
+            self.shell.poll_ctl()
+            self.take_targets()
+            for r in self.obs.drain():
+                msg = self.shell.decode(ObsMsg, r)
+                if msg is not None:
+                    self.observe(r.key, msg)
+            self.trainer.poll()
+        return 0
+
+    # ---- θ⁻ ----------------------------------------------------------------------------------
+    def fetch_target(self) -> None:
+        """The newest θ⁻ into every slot: joiners start where the team is (common start)."""
+        deadline = time.monotonic() + self.s.target_wait_s
+        while not self.shell.stopping:
+            key = self.shell.keys.target(self.s.team)
+            for r in query(self.shell.session, key, timeout_s=1.0):
+                msg = self.shell.decode(TargetMsg, r, track_seq=False)
+                if msg is not None and self._apply(r.key, msg, load_slots=True):
+                    return
+            if time.monotonic() >= deadline:
+                break
+            time.sleep(0.2)
+        # Same preset, same seed: the slots already hold θ⁻ version 0.
+        self.shell.log.warning("no θ⁻ from the averager; starting from the initial weights")
+        self.shell.counters.inc("target_fetch_failed")
+
+    def take_targets(self) -> None:
+        newest: tuple[str, TargetMsg] | None = None
+        for r in self.targets.drain():
+            msg = self.shell.decode(TargetMsg, r)
+            if msg is not None and (newest is None or msg.version > newest[1].version):
+                newest = (r.key, msg)
+        if newest is not None and newest[1].version > self.team.target_version:
+            self._apply(*newest, load_slots=False)
+
+    def _apply(self, key: str, msg: TargetMsg, load_slots: bool) -> bool:
+        if msg.spec != self.spec or msg.team != self.s.team:
+            self.shell.reject(key, "wrong_spec", f"team {msg.team!r} spec {msg.spec!r}")
+            return False
+        flat = torch.from_numpy(np.array(msg.theta, dtype=np.float32))
+        if load_slots:
+            self.team.ensemble.load_flat_all(flat.to(self.team.device))
+        self.team.set_target(flat, msg.version)
+        self.shell.counters.inc("targets_applied")
+        return True
+
+    # ---- one env step --------------------------------------------------------------------
+    def observe(self, key: str, msg: ObsMsg) -> None:
+        parsed = self.shell.keys.parse(key)
+        if parsed is None or parsed.env != msg.env or msg.run != self.s.run:
+            return self.shell.reject(key, "wrong_env", f"env {msg.env!r} run {msg.run!r}")
+        if msg.slots.size and int(msg.slots.max()) >= self.team.n_slots:
+            return self.shell.reject(key, "bad_slot", f"slot {int(msg.slots.max())}")
+        if tuple(msg.spatial_shape) != self._spatial_shape():
+            return self.shell.reject(key, "wrong_shape", f"spatial {list(msg.spatial_shape)}")
+        state = self.envs.setdefault(msg.env, EnvState())
+        batch, discarded = complete(state, msg)
+        if discarded:
+            self.shell.counters.inc("transitions_discarded", discarded)
+        if batch is not None:
+            self.push(msg, batch)
+        bodies, actions = act(state, msg, self.team, self.rng)
+        if bodies.size:
+            self.reply(msg, bodies, actions)
+        if msg.episode_done:
+            del self.envs[msg.env]
+        self.trainer.earn()
+        self.publish_weights(msg.global_step)
+        return None
+
+    def _spatial_shape(self) -> tuple[int, ...]:
+        side = 2 * world_config(self.cfg).k + 1
+        return (2, n_channels(1), side, side)
+
+    def push(self, msg: ObsMsg, batch: PackedArrays) -> None:
+        out = TransitionsMsg(
+            **self.shell.stamp(self.insert_key), team=self.s.team, env=msg.env,
+            episode=msg.episode, step=msg.step, global_step=msg.global_step,
+            spatial_shape=msg.spatial_shape, batch=batch,
+        )
+        self.shell.publish(self.insert_key, out)
+        self.shell.counters.inc("transitions_pushed", len(batch))
+
+    def reply(self, msg: ObsMsg, bodies: np.ndarray, actions: np.ndarray) -> None:
+        key = self.shell.keys.act(msg.env, self.shell.id)
+        self.shell.publish(key, ActMsg(
+            **self.shell.stamp(key), env=msg.env, episode=msg.episode, step=msg.step,
+            body_ids=bodies, actions=actions.astype(np.int8),
+        ))
+        self.shell.counters.inc("acts_sent")
+
+    def publish_weights(self, global_step: int) -> None:
+        """Σθ of this worker's slots once per round r = global_step // τ."""
+        rnd = global_step // self.cfg.target_every
+        if self.last_round is None or rnd <= self.last_round:
+            # A joiner's first round is the next one: its slots are θ⁻ of the current one.
+            self.last_round = rnd if self.last_round is None else self.last_round
+            return
+        self.last_round = rnd
+        theta = self.team.ensemble.sum_flat().detach().cpu().numpy().astype(np.float32)
+        self.shell.publish(self.weights_key, WeightsMsg(
+            **self.shell.stamp(self.weights_key), team=self.s.team, round=rnd,
+            slot_count=self.team.n_slots, theta_sum=theta, spec=self.spec,
+            checksum=crc32(theta),
+        ))
+        self.shell.counters.inc("weights_sent")
+
+
+def run(settings: AgentSettings, shell: Shell) -> int:
+    settings.apply_torch()
+    return AgentWorker(settings, shell).run()
+
+
+SERVICE = AGENT_WORKER

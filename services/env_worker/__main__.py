@@ -1,0 +1,9 @@
+"""`python -m services.env_worker`: training episodes driven by the live agent workers."""
+
+import sys
+
+from services.common import service_main
+from services.env_worker.service import SERVICE, EnvSettings, run
+
+if __name__ == "__main__":
+    sys.exit(service_main(SERVICE, EnvSettings, run))

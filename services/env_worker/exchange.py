@@ -1,0 +1,130 @@
+"""One env step over the wire: an ObsMsg per agent worker out, their ActMsgs in by a deadline."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from mapf.learn.inputs import pack_spatial
+from mapf.wire.messages import ActMsg, ObsMsg
+from mapf.wire.session import BoundedSubscriber
+from mapf.world.grid import STAY, Observation
+from services.common import Shell
+from services.env_worker.workers import WorkerDirectory
+
+
+@dataclass
+class StepObs:
+    """What the env tells the workers at one step (arrays indexed by body)."""
+
+    episode: int
+    step: int
+    global_step: int
+    epsilon: float
+    obs: Observation
+    rewards: np.ndarray  # what the previous actions earned
+    terminal: np.ndarray  # committed | (done and not truncated), as LocalRunner computes it
+    reported: np.ndarray  # bool: bodies in the messages (those that acted last step)
+
+
+class Exchange:
+    """Publishes observations and gathers actions; a dead or silent worker's bodies STAY."""
+
+    def __init__(
+        self, shell: Shell, env: str, acts: BoundedSubscriber, directory: WorkerDirectory,
+        deadline_s: float,
+    ) -> None:
+        self.shell, self.env, self.acts = shell, env, acts
+        self.directory, self.deadline_s = directory, deadline_s
+
+    def step(
+        self, st: StepObs, names: list[str], owner: np.ndarray, slots: np.ndarray,
+        active: np.ndarray,
+    ) -> tuple[np.ndarray | None, int]:
+        """(actions for every body, how many were missing); actions None if stopping."""
+        expect = self._publish(st, names, owner, slots, final=False, active=active)
+        actions = np.full(owner.shape[0], STAY, dtype=np.int64)
+        if not self._gather(st, expect, actions):
+            return None, 0
+        missing = sum(int(b.size) for b in expect.values())
+        if missing:
+            self.shell.counters.inc("missing_actions", missing)
+        return actions, missing
+
+    def finish(
+        self, st: StepObs, names: list[str], owner: np.ndarray, slots: np.ndarray
+    ) -> None:
+        """The episode's last message: completes the workers' transitions, asks for nothing."""
+        self._publish(st, names, owner, slots, final=True, active=None)
+
+    def _publish(
+        self, st: StepObs, names: list[str], owner: np.ndarray, slots: np.ndarray,
+        final: bool, active: np.ndarray | None,
+    ) -> dict[str, np.ndarray]:
+        """Send each worker its reported bodies; {worker: bodies it must act for}."""
+        expect: dict[str, np.ndarray] = {}
+        for i, worker in enumerate(names):
+            bodies = np.flatnonzero(st.reported & (owner == i))
+            if bodies.size == 0:
+                continue
+            key = self.shell.keys.obs(self.env, worker)
+            msg = ObsMsg(
+                **self.shell.stamp(key), run=self.shell.settings.run, env=self.env,
+                episode=st.episode, step=st.step, global_step=st.global_step,
+                epsilon=st.epsilon, body_ids=bodies, slots=slots[bodies],
+                obs=pack_spatial(st.obs.spatial[bodies]),
+                spatial_shape=tuple(st.obs.spatial.shape[1:]),
+                features=st.obs.features[bodies], rewards=st.rewards[bodies],
+                dones=st.terminal[bodies], episode_done=final,
+            )
+            self.shell.publish(key, msg)
+            self.shell.counters.inc("obs_sent")
+            if active is not None and active[bodies].any():
+                expect[worker] = bodies[active[bodies]]
+        return expect
+
+    def _gather(self, st: StepObs, expect: dict[str, np.ndarray], actions: np.ndarray) -> bool:
+        """Fill `actions` from ActMsgs until all came, the deadline, or every sender is dead.
+
+        Entries of `expect` are removed as they arrive; False if a stop interrupted.
+        """
+        deadline = time.monotonic() + self.deadline_s
+        while expect:
+            for r in self.acts.drain():
+                msg = self.shell.decode(ActMsg, r)
+                if msg is not None:
+                    self._take(r.key, msg, st, expect, actions)
+            if not expect:
+                break
+            live = self.directory.live()
+            if not any(w in live for w in expect):
+                self.shell.counters.inc("steps_without_live_workers")
+                break
+            left = deadline - time.monotonic()
+            if left <= 0 or self.shell.stopping:
+                break
+            self.shell.wait(min(left, 0.05))
+        return not self.shell.stopping
+
+    def _take(
+        self, key: str, msg: ActMsg, st: StepObs, expect: dict[str, np.ndarray],
+        actions: np.ndarray,
+    ) -> None:
+        parsed = self.shell.keys.parse(key)
+        worker = parsed.worker if parsed is not None else None
+        if msg.env != self.env or msg.episode != st.episode or msg.step != st.step:
+            self.shell.counters.inc("stale_acts")
+            return
+        want = expect.get(worker or "")
+        if want is None or not np.isin(msg.body_ids, want).all():
+            self.shell.reject(key, "unexpected_bodies", f"step {msg.step}")
+            return
+        actions[msg.body_ids] = msg.actions
+        self.shell.counters.inc("acts_received")
+        rest = want[~np.isin(want, msg.body_ids)]
+        if rest.size:
+            expect[str(worker)] = rest
+        else:
+            del expect[str(worker)]

@@ -1,0 +1,146 @@
+"""env_worker: training episodes in lockstep with the agent workers that drive its bodies."""
+
+from __future__ import annotations
+
+import time
+import zlib
+from typing import Any
+
+import numpy as np
+from pydantic import Field
+
+from mapf.learn.runner import sample_training_goals, world_config
+from mapf.learn.schedule import linear_epsilon
+from mapf.wire.keys import ENV_WORKER
+from mapf.wire.messages import TargetMsg
+from mapf.wire.session import query
+from mapf.wire.settings import Id
+from mapf.world.grid import GridWorld
+from services.common import Shell
+from services.env_worker.exchange import Exchange, StepObs
+from services.env_worker.workers import WorkerDirectory, assign_bodies
+from services.settings import PresetSettings
+
+
+class EnvSettings(PresetSettings):
+    """MAPF_* settings of the env worker (see docs/services.md)."""
+
+    env_id: Id | None = None  # default: the service id (hostname-pid)
+    action_deadline_s: float = Field(1.0, gt=0)  # missing actions after this count as STAY
+    max_episodes: int = Field(0, ge=0)  # 0: until stopped
+    minutes: float = Field(0.0, ge=0)  # 0: until stopped
+    seed: int | None = None  # default: preset seed + crc32(env id)
+    worker_query_timeout_s: float = Field(1.0, gt=0)
+    act_queue: int = Field(1024, ge=1)
+
+
+class EnvWorker:
+    """Runs episodes; its episode counter drives ε, its step counter drives the θ⁻ rounds."""
+
+    def __init__(self, s: EnvSettings, shell: Shell) -> None:
+        self.s, self.shell = s, shell
+        self.cfg = s.train_config()
+        self.env_id = s.env_id or s.service_id
+        seed = s.seed if s.seed is not None else self.cfg.seed + zlib.crc32(self.env_id.encode())
+        self.rng = np.random.default_rng(seed)
+        self.world = GridWorld(world_config(self.cfg), seed=seed)
+        self.directory = WorkerDirectory(
+            shell.session, shell.keys, shell.rejections, s.worker_query_timeout_s
+        )
+        shell.on_close(self.directory)
+        acts = shell.subscribe("act", shell.keys.act_for_env(self.env_id), s.act_queue)
+        self.exchange = Exchange(shell, self.env_id, acts, self.directory, s.action_deadline_s)
+        self.episode = 0
+        self.global_step = 0
+        shell.add_gauges(lambda: {
+            "episode": self.episode, "global_step": self.global_step,
+            "live_workers": len(self.directory.slots),
+        })
+
+    def run(self) -> int:
+        self.global_step = self._resume_step()
+        self.shell.ready()
+        t_end = time.monotonic() + self.s.minutes * 60 if self.s.minutes else None
+        while not self.shell.stopping:
+            if self.s.max_episodes and self.episode >= self.s.max_episodes:
+                break
+            if t_end is not None and time.monotonic() >= t_end:
+                break
+            workers = self._wait_for_workers()
+            if workers:
+                result = self.run_episode(workers)
+                if result is not None:
+                    self.shell.publish_metrics(episode_result=result)
+        return 0
+
+    def _resume_step(self) -> int:
+        """Start the global step at θ⁻'s version × τ, so a restarted env keeps the rounds going."""
+        replies = query(self.shell.session, self.shell.keys.target(self.s.team), timeout_s=2)
+        for r in replies:
+            msg = self.shell.rejections.decode(TargetMsg, r.key, r.payload)
+            if msg is not None:
+                return msg.version * self.cfg.target_every
+        return 0
+
+    def _wait_for_workers(self) -> dict[str, int]:
+        workers = self.directory.ready()
+        if not workers:
+            self.shell.counters.inc("waits_for_workers")
+            self.shell.wait(0.5)
+            self.shell.poll_ctl()
+        return workers
+
+    def epsilon(self) -> float:
+        c = self.cfg
+        return linear_epsilon(self.episode, c.eps_start, c.eps_end, c.eps_decay_episodes)
+
+    def run_episode(self, workers: dict[str, int]) -> dict[str, Any] | None:
+        """One episode; None if a stop interrupted it."""
+        eps = self.epsilon()
+        obs = self.world.reset(sample_training_goals(self.cfg, self.rng))
+        n = self.world.n_agents
+        offset = int(self.rng.integers(0, max(sum(workers.values()), 1)))
+        names, owner, slots = assign_bodies(n, workers, offset)
+        rewards, terminal = np.zeros(n, np.float32), np.zeros(n, bool)
+        reported = np.ones(n, bool)  # bodies that acted last step (all at step 0)
+        total_reward, collisions, missing = 0.0, 0, 0
+        while True:
+            active = ~self.world.committed
+            step = StepObs(self.episode, self.world.t, self.global_step, eps, obs,
+                           rewards, terminal, reported)
+            actions, lost = self.exchange.step(step, names, owner, slots, active)
+            if actions is None:
+                return None
+            missing += lost
+            result = self.world.step(actions)
+            self.global_step += 1
+            self.shell.counters.inc("env_steps")
+            # Covering every goal ends all futures (terminal); only the step limit bootstraps.
+            terminal = result.committed | (result.done and not result.truncated)
+            obs, rewards, reported = result.obs, result.rewards, active
+            total_reward += float(result.rewards.sum())
+            collisions += result.collisions
+            if result.done:
+                self.exchange.finish(
+                    StepObs(self.episode, self.world.t, self.global_step, eps, obs,
+                            rewards, terminal, reported),
+                    names, owner, slots,
+                )
+                break
+        self.episode += 1
+        self.shell.counters.inc("episodes")
+        completion = self.world.completion()
+        return {
+            "env": self.env_id, "episode": self.episode, "global_step": self.global_step,
+            "epsilon": eps, "size": self.world.height, "agents": n, "steps": self.world.t,
+            "completion": completion, "success": completion >= 0.85,
+            "reward_per_agent": total_reward / max(n, 1), "collisions": collisions,
+            "missing_actions": missing, "workers": len(names),
+        }
+
+
+def run(settings: EnvSettings, shell: Shell) -> int:
+    return EnvWorker(settings, shell).run()
+
+
+SERVICE = ENV_WORKER
