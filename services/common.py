@@ -44,6 +44,12 @@ class Counters:
         self._values: dict[str, int | float] = {}
         self._lock = threading.Lock()
 
+    def zero(self, *names: str) -> None:
+        """Declare counters at 0, so metrics show them before the first event."""
+        with self._lock:
+            for name in names:
+                self._values.setdefault(name, 0)
+
     def inc(self, name: str, n: int | float = 1) -> None:
         with self._lock:
             self._values[name] = self._values.get(name, 0) + n
@@ -149,7 +155,8 @@ class Shell:
     # ---- receiving -------------------------------------------------------------------------
     def decode(self, model: type[M], r: Received, track_seq: bool = True) -> M | None:
         """The message in `r`, or None after counting and logging (once) the rejection."""
-        msg = self.rejections.decode(model, r.key, r.payload)
+        limit = min(model.MAX_BYTES, self.settings.max_message_bytes)
+        msg = self.rejections.decode(model, r.key, r.payload, max_bytes=limit)
         if msg is not None and track_seq:
             self.seqs.observe(msg.producer, msg.epoch, msg.seq, r.key)
         return msg

@@ -96,6 +96,9 @@ class ServiceSettings(BaseSettings):
     preset: str = "small"
     service_id: Id = Field(default_factory=default_service_id)
     metrics_interval_s: float = Field(5.0, gt=0)
+    # Our own cap on any received payload, checked before decoding (NOTES: zenoh's default
+    # transport limit is 1 GiB); each message kind's MAX_BYTES applies too.
+    max_message_bytes: int = Field(64 << 20, ge=1024)
     log_level: Literal["DEBUG", "INFO", "WARNING", "ERROR", "CRITICAL"] = "INFO"
     zenoh: ZenohSettings = Field(default_factory=ZenohSettings)
 

@@ -70,6 +70,10 @@ class AgentWorker:
         self.trainer = Trainer(shell, self.team, s.sample_timeout_s, s.not_yet_backoff_s)
         self.obs = shell.subscribe("obs", k.obs_for_worker(shell.id), s.obs_queue)
         self.targets = shell.subscribe("target", k.target(s.team), maxsize=8)
+        shell.counters.zero(
+            "acts_sent", "transitions_pushed", "transitions_discarded", "updates",
+            "updates_skipped", "sample_no_reply", "weights_sent", "targets_applied",
+        )
         shell.add_gauges(lambda: {
             SLOTS: self.team.n_slots, "target_version": self.team.target_version,
             "last_round": -1 if self.last_round is None else self.last_round,

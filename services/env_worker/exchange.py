@@ -59,6 +59,12 @@ class Exchange:
         """The episode's last message: completes the workers' transitions, asks for nothing."""
         self._publish(st, names, owner, slots, final=True, active=None)
 
+    def discard_acts(self) -> None:
+        """Decode (so malformed ones are counted) and drop whatever actions are queued."""
+        for r in self.acts.drain():
+            if self.shell.decode(ActMsg, r) is not None:
+                self.shell.counters.inc("stale_acts")
+
     def _publish(
         self, st: StepObs, names: list[str], owner: np.ndarray, slots: np.ndarray,
         final: bool, active: np.ndarray | None,

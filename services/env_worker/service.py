@@ -52,6 +52,10 @@ class EnvWorker:
         self.exchange = Exchange(shell, self.env_id, acts, self.directory, s.action_deadline_s)
         self.episode = 0
         self.global_step = 0
+        shell.counters.zero(
+            "episodes", "env_steps", "obs_sent", "acts_received", "missing_actions",
+            "stale_acts", "waits_for_workers", "steps_without_live_workers",
+        )
         shell.add_gauges(lambda: {
             "episode": self.episode, "global_step": self.global_step,
             "live_workers": len(self.directory.slots),
@@ -83,11 +87,12 @@ class EnvWorker:
         return 0
 
     def _wait_for_workers(self) -> dict[str, int]:
+        self.shell.poll_ctl()
+        self.exchange.discard_acts()  # late ones from the last episode: counted, not kept
         workers = self.directory.ready()
         if not workers:
             self.shell.counters.inc("waits_for_workers")
             self.shell.wait(0.5)
-            self.shell.poll_ctl()
         return workers
 
     def epsilon(self) -> float:
@@ -112,6 +117,7 @@ class EnvWorker:
             if actions is None:
                 return None
             missing += lost
+            self.shell.poll_ctl()
             result = self.world.step(actions)
             self.global_step += 1
             self.shell.counters.inc("env_steps")

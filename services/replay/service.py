@@ -61,6 +61,10 @@ class ReplayService:
         self.samples = shell.queryable("sample", self.sample_key)
         self.infos = shell.queryable("info", self.info_key)
         self.next_checkpoint = time.monotonic() + s.checkpoint_every_s
+        shell.counters.zero(
+            "transitions_inserted", "insert_refused", "sampled_batches", "checkpoints",
+            "not_yet.below_min_size", "not_yet.rate_limited",
+        )
         shell.add_gauges(lambda: {
             "size": self.table.size, "inserts": self.table.inserts,
             "samples": self.table.samples,

@@ -55,6 +55,10 @@ class TargetAverager:
         self.target_payload = encode(self.target)
         self.weights = shell.subscribe("weights", shell.keys.team_weights(s.team), s.weights_queue)
         self.queries = shell.queryable("target", self.key)
+        shell.counters.zero(
+            "weights_received", "rounds_closed", "rounds_by_deadline", "rounds_superseded",
+            "stale_weights", "duplicate_weights",
+        )
         shell.add_gauges(lambda: {
             "version": self.target.version, "contributors": len(self.target.contributors),
             "target_slots": self.target.slot_count, "live_workers": len(self.live()),

@@ -1,0 +1,85 @@
+"""env_worker as a real process, with the test acting as its agent workers."""
+
+from __future__ import annotations
+
+import json
+from collections import defaultdict
+from collections.abc import Callable
+
+import numpy as np
+import zenoh
+
+from mapf.learn.presets import get_preset
+from mapf.learn.schedule import linear_epsilon
+from mapf.wire.keys import ENV_WORKER, Keys
+from mapf.wire.messages import ObsMsg
+from tests.integration.fakes import FakeAgent, random_policy
+from tests.integration.services_helpers import Monitor, Services, wait_until
+
+Open = Callable[[], zenoh.Session]
+SHORT = json.dumps({"max_steps": 12})
+
+
+def by_episode(obs: list[ObsMsg]) -> dict[int, list[ObsMsg]]:
+    out: dict[int, list[ObsMsg]] = defaultdict(list)
+    for m in obs:
+        out[m.episode].append(m)
+    return out
+
+
+def check_episode(msgs: list[ObsMsg], slots: int) -> None:
+    """One worker's view of one episode: lockstep, outcomes of the previous step, terminal."""
+    msgs.sort(key=lambda m: m.step)
+    assert [m.step for m in msgs] == list(range(len(msgs)))
+    assert [m.global_step - msgs[0].global_step for m in msgs] == list(range(len(msgs)))
+    first, last = msgs[0], msgs[-1]
+    assert not first.rewards.any() and not first.dones.any()
+    assert last.episode_done and not any(m.episode_done for m in msgs[:-1])
+    for a, b in zip(msgs, msgs[1:], strict=False):
+        # The next message lists exactly the bodies that acted: the ones not done before.
+        assert np.array_equal(b.body_ids, a.body_ids[~a.dones])
+        # LocalRunner's terminal flags: a body that commits (+10) is done on that step.
+        assert np.isin(b.rewards, np.float32([-0.05, 10.0])).all()
+        assert b.dones[b.rewards > 0].all()
+    for m in msgs:
+        assert m.slots.max() < slots and m.epsilon == msgs[0].epsilon
+
+
+def test_episodes_with_the_test_as_agent_worker(
+    services: Services, monitor: Monitor, open_client: Open, keys: Keys
+) -> None:
+    agent = FakeAgent(open_client(), keys, "fa", slots=2, policy=random_policy())
+    services.start("env_worker", "env1", preset_overrides=SHORT, action_deadline_s=2.0)
+    wait_until(lambda: len(monitor.poll() or monitor.episodes) >= 3, 60, "3 episodes")
+    cfg = get_preset("tiny")
+    for i, (env, result) in enumerate(monitor.episodes[:3]):
+        assert env == "env1" and result["episode"] == i + 1
+        assert result["missing_actions"] == 0 and result["workers"] == 1
+        assert 0.0 <= result["completion"] <= 1.0 and 1 <= result["steps"] <= 12
+        eps = linear_epsilon(i, cfg.eps_start, cfg.eps_end, cfg.eps_decay_episodes)
+        assert result["epsilon"] == eps
+    agent.close()
+    episodes = by_episode(agent.obs)
+    for e in range(3):
+        check_episode(episodes[e], slots=2)
+        assert episodes[e][0].epsilon == monitor.episodes[e][1]["epsilon"]
+    counters = monitor.counters(ENV_WORKER, "env1")
+    assert counters["episodes"] >= 3 and counters["missing_actions"] == 0
+
+
+def test_silent_and_dead_workers_never_stall_an_episode(
+    services: Services, monitor: Monitor, open_client: Open, keys: Keys
+) -> None:
+    talker = FakeAgent(open_client(), keys, "talker", slots=1, policy=random_policy())
+    silent = FakeAgent(open_client(), keys, "silent", slots=1, policy=lambda m: None)
+    services.start("env_worker", "env1", preset_overrides=SHORT, action_deadline_s=0.3)
+    wait_until(lambda: monitor.poll() or monitor.episodes, 60, "an episode")
+    _, result = monitor.episodes[0]
+    assert result["workers"] == 2 and result["missing_actions"] > 0
+    silent.close()  # token gone: later steps do not even wait for the deadline
+    talker_bodies = len(by_episode(talker.obs)[0][0].body_ids)
+    n_before = len(monitor.episodes)
+    wait_until(lambda: monitor.poll() or len(monitor.episodes) >= n_before + 2, 60, "more")
+    later = monitor.episodes[-1][1]
+    assert later["workers"] == 1 and later["missing_actions"] == 0 and talker_bodies >= 1
+    talker.close()
