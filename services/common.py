@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import faulthandler
 import logging
 import signal
 import sys
@@ -120,7 +121,7 @@ class Shell:
         self._token: zenoh.LivelinessToken | None = None
         self._metrics_thread: threading.Thread | None = None
         self._metrics_lock = threading.Lock()  # one metrics message at a time: seq stays ordered
-        self._ctl = self.subscribe("ctl", self.keys.all_ctl(), maxsize=16)
+        self._ctl = self.subscribe("ctl", self.keys.all_ctl(), maxsize=256)
         self._metrics_queries = QueryQueue(self.session, self.metrics_key, maxsize=16)
 
     # ---- declarations ----------------------------------------------------------------------
@@ -290,6 +291,7 @@ def service_main(
         format=f"%(asctime)s %(levelname)s {service}[{settings.service_id}] %(message)s",
     )
     stop = stop_on_signals()
+    faulthandler.register(signal.SIGUSR1)  # `kill -USR1 <pid>` dumps every thread's stack
     try:
         shell = Shell(service, settings, stop)
     except SessionError as e:

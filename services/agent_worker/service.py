@@ -69,7 +69,7 @@ class AgentWorker:
         self.last_round: int | None = None
         self.trainer = Trainer(shell, self.team, s.sample_timeout_s, s.not_yet_backoff_s)
         self.obs = shell.subscribe("obs", k.obs_for_worker(shell.id), s.obs_queue)
-        self.targets = shell.subscribe("target", k.target(s.team), maxsize=8)
+        self.targets = shell.subscribe("target", k.target(s.team), maxsize=32)
         shell.counters.zero(
             "acts_sent", "transitions_pushed", "transitions_discarded", "updates",
             "updates_skipped", "sample_no_reply", "weights_sent", "targets_applied",

@@ -134,10 +134,13 @@ class Monitor:
     def wait_counter(
         self, service: str, id: str, name: str, at_least: float, timeout_s: float = 30
     ) -> float:
-        wait_until(
-            lambda: self.counter(service, id, name) >= at_least,
-            timeout_s, f"{service}/{id} {name} >= {at_least} (now {self.counters(service, id)})",
-        )
+        try:
+            wait_until(lambda: self.counter(service, id, name) >= at_least, timeout_s, name)
+        except AssertionError:
+            raise AssertionError(
+                f"{service}/{id}: {name} < {at_least} after {timeout_s}s; "
+                f"counters {self.counters(service, id)}"
+            ) from None
         return self.counter(service, id, name)
 
     def close(self) -> None:

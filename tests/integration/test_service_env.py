@@ -58,13 +58,13 @@ def test_episodes_with_the_test_as_agent_worker(
         assert 0.0 <= result["completion"] <= 1.0 and 1 <= result["steps"] <= 12
         eps = linear_epsilon(i, cfg.eps_start, cfg.eps_end, cfg.eps_decay_episodes)
         assert result["epsilon"] == eps
+    counters = monitor.counters(ENV_WORKER, "env1")  # while the agent still answers
+    assert counters["episodes"] >= 3 and counters["missing_actions"] == 0
     agent.close()
     episodes = by_episode(agent.obs)
     for e in range(3):
         check_episode(episodes[e], slots=2)
         assert episodes[e][0].epsilon == monitor.episodes[e][1]["epsilon"]
-    counters = monitor.counters(ENV_WORKER, "env1")
-    assert counters["episodes"] >= 3 and counters["missing_actions"] == 0
 
 
 def test_silent_and_dead_workers_never_stall_an_episode(
