@@ -81,8 +81,9 @@ class Services:
         self.procs.append(proc)
         return proc
 
-    def stop(self, proc: Proc, sig: int = signal.SIGTERM, timeout_s: float = 10) -> int:
-        if proc.popen.poll() is None:
+    def stop(self, proc: Proc, sig: int | None = signal.SIGTERM, timeout_s: float = 10) -> int:
+        """Send `sig` (None: it was sent already) and wait; the exit code."""
+        if sig is not None and proc.popen.poll() is None:
             proc.popen.send_signal(sig)
         try:
             return proc.popen.wait(timeout_s)
