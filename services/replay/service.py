@@ -6,7 +6,7 @@ import time
 from pathlib import Path
 
 import zenoh
-from pydantic import Field, model_validator
+from pydantic import Field, ValidationInfo, field_validator
 
 from mapf.learn.replay import ReplayTable, SampleToInsertRatio
 from mapf.learn.runner import world_config
@@ -33,10 +33,13 @@ class ReplaySettings(PresetSettings):
     checkpoint_dir: Path | None = None  # None: no checkpoints, nothing restored
     checkpoint_every_s: float = Field(60.0, gt=0)
 
-    @model_validator(mode="after")
-    def _limiter_fits(self) -> ReplaySettings:
-        self.limiter()  # raises ValueError (named by load_settings) if inconsistent
-        return self
+    @field_validator("error_buffer")
+    @classmethod
+    def _wide_enough(cls, v: float | None, info: ValidationInfo) -> float | None:
+        spi = info.data.get("samples_per_insert")
+        if v is not None and spi is not None and v < max(1.0, spi):
+            raise ValueError(f"must be >= max(1, MAPF_SAMPLES_PER_INSERT = {spi}) (got {v})")
+        return v
 
     def limiter(self) -> SampleToInsertRatio | None:
         if self.samples_per_insert is None:

@@ -12,7 +12,8 @@ import zenoh
 from mapf.wire.codec import decode
 from mapf.wire.examples import transitions
 from mapf.wire.keys import REPLAY, Keys
-from mapf.wire.messages import ReplayInfo, SampleReply
+from mapf.wire.messages import CtlMsg, ReplayInfo, SampleReply
+from mapf.wire.seq import Stamper
 from mapf.wire.session import Publishers, query, wait_matching
 from tests.integration.services_helpers import Monitor, Services, wait_until
 
@@ -99,6 +100,17 @@ def test_restart_restores_the_checkpoint_and_counts_the_loss(
     after = wait_info(s, keys, lambda i: i.inserts == 160)
     assert after.seq_gaps == 2  # seq 4 and 5, counted against the restored baseline
     assert sample(s, keys, 16).status == "ok"
+
+    # The operator's verbs: checkpoint now, then stop (a clean exit, as on SIGTERM).
+    restarted = services.procs[-1]
+    n = monitor.counter(REPLAY, "r1", "checkpoints")
+    ctl = Stamper("operator")
+    for verb in ("checkpoint", "stop"):
+        assert wait_matching(pubs.get(keys.ctl(verb)), 5)
+        pubs.publish(keys.ctl(verb), CtlMsg(**ctl.stamp(verb), verb=verb, reason="test"))
+        if verb == "checkpoint":
+            monitor.wait_counter(REPLAY, "r1", "checkpoints", n + 1)
+    assert services.stop(restarted, sig=None) == 0
     pubs.close()
 
 
