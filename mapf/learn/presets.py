@@ -24,6 +24,10 @@ class TrainConfig(BaseModel):
     hidden: tuple[int, ...] = (128, 128)
     # Learning (DESIGN §4: double DQN, Huber, Adam, θ⁻ = mean of the slots every τ env steps).
     lr: float = Field(5e-4, gt=0)
+    # Linear decay of the learning rate over each worker's own update count (None = constant);
+    # the update counter lives with the slots, so the in-process and zenoh runners agree.
+    lr_end: float | None = Field(None, gt=0)
+    lr_decay_updates: int = Field(50_000, ge=1)
     gamma: float = Field(0.9, ge=0, lt=1)
     batch_size: int = Field(32, ge=1)
     replay_capacity: int = Field(200_000, ge=1)

@@ -9,3 +9,11 @@ def linear_epsilon(episode: int, start: float, end: float, decay_episodes: int) 
         return float(end)
     frac = min(max(episode, 0) / decay_episodes, 1.0)
     return float(start + (end - start) * frac)
+
+
+def linear_lr(updates: int, start: float, end: float | None, decay_updates: int) -> float:
+    """Learning rate after `updates` steps: linear from start to end, then flat (None = start)."""
+    if end is None:
+        return start
+    frac = min(max(updates, 0) / max(decay_updates, 1), 1.0)
+    return start + frac * (end - start)

@@ -13,6 +13,7 @@ from mapf.learn.ensemble import NetSpec, SlotEnsemble
 from mapf.learn.inputs import to_input
 from mapf.learn.presets import TrainConfig
 from mapf.learn.replay import TransitionBatch
+from mapf.learn.schedule import linear_lr
 
 
 class SlotTeam:
@@ -63,7 +64,12 @@ class SlotTeam:
         """One gradient step for every slot; `batch` holds n_slots × batch_size transitions."""
         if len(batch) != self.batch_transitions:
             raise ValueError(f"expected {self.batch_transitions} transitions, got {len(batch)}")
-        return self.learner.update(SlotBatch.from_transitions(batch, self.n_slots, self.device))
+        c = self.cfg
+        lr = linear_lr(self.learner.n_updates, c.lr, c.lr_end, c.lr_decay_updates)
+        for group in self.learner.optimizer.param_groups:
+            group["lr"] = lr
+        stats = self.learner.update(SlotBatch.from_transitions(batch, self.n_slots, self.device))
+        return {**stats, "lr": lr}
 
     def set_target(self, flat: torch.Tensor, version: int) -> None:
         """Swap in a newer θ⁻ (older versions are ignored)."""
