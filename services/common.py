@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import faulthandler
+import importlib
 import logging
 import signal
 import sys
@@ -281,11 +282,14 @@ class Shell:
         self.close()
 
 
-def service_main(
-    service: str, settings_cls: type[S], run: Callable[[S, Shell], int | None]
-) -> int:
-    """What every `python -m services.<name>` does: settings, logging, signals, shell, run."""
+def service_main(service: str, settings_cls: type[S], module: str) -> int:
+    """What every `python -m services.<name>` does: settings, logging, signals, shell, run.
+
+    `module` (which holds `run(settings, shell)`) is imported only once the settings are
+    valid, so a bad variable is reported at once, before torch loads.
+    """
     settings = load_or_exit(settings_cls)
+    run: Callable[[S, Shell], int | None] = importlib.import_module(module).run
     logging.basicConfig(
         level=settings.log_level,
         format=f"%(asctime)s %(levelname)s {service}[{settings.service_id}] %(message)s",

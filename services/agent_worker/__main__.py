@@ -2,8 +2,8 @@
 
 import sys
 
-from services.agent_worker.service import SERVICE, AgentSettings, run
+from services.agent_worker.settings import AgentSettings
 from services.common import service_main
 
 if __name__ == "__main__":
-    sys.exit(service_main(SERVICE, AgentSettings, run))
+    sys.exit(service_main("agent_worker", AgentSettings, "services.agent_worker.service"))

@@ -7,12 +7,10 @@ import zlib
 
 import numpy as np
 import torch
-from pydantic import Field, field_validator
 
 from mapf.learn.runner import net_spec, world_config
 from mapf.learn.team import SlotTeam
 from mapf.wire.arrays import crc32
-from mapf.wire.keys import AGENT_WORKER
 from mapf.wire.messages import (
     ActMsg,
     ObsMsg,
@@ -25,30 +23,9 @@ from mapf.wire.messages import (
 from mapf.wire.session import query
 from mapf.world.grid import n_channels
 from services.agent_worker.acting import EnvState, act, complete
+from services.agent_worker.settings import AgentSettings
 from services.agent_worker.training import Trainer
 from services.common import SLOTS, Shell
-from services.settings import TorchSettings
-
-
-class AgentSettings(TorchSettings):
-    """MAPF_* settings of an agent worker (see docs/services.md)."""
-
-    slots: int | None = Field(None, ge=1)  # default: the preset's slots
-    device: str = "cpu"
-    seed: int | None = None  # acting rng; default: preset seed + crc32(service id)
-    target_wait_s: float = Field(5.0, ge=0)  # at start: how long to try fetching θ⁻
-    sample_timeout_s: float = Field(2.0, gt=0)
-    not_yet_backoff_s: float = Field(0.2, ge=0)
-    obs_queue: int = Field(256, ge=1)
-
-    @field_validator("device")
-    @classmethod
-    def _device(cls, v: str) -> str:
-        if v != "cpu" and v != "cuda" and not v.startswith("cuda:"):
-            raise ValueError(f"choose cpu, cuda or cuda:N (got {v!r})")
-        if v.startswith("cuda") and not torch.cuda.is_available():
-            raise ValueError(f"{v}: CUDA is not available on this machine")
-        return v
 
 
 class AgentWorker:
@@ -195,6 +172,3 @@ class AgentWorker:
 def run(settings: AgentSettings, shell: Shell) -> int:
     settings.apply_torch()
     return AgentWorker(settings, shell).run()
-
-
-SERVICE = AGENT_WORKER

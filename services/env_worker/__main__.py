@@ -3,7 +3,7 @@
 import sys
 
 from services.common import service_main
-from services.env_worker.service import SERVICE, EnvSettings, run
+from services.env_worker.settings import EnvSettings
 
 if __name__ == "__main__":
-    sys.exit(service_main(SERVICE, EnvSettings, run))
+    sys.exit(service_main("env_worker", EnvSettings, "services.env_worker.service"))

@@ -7,31 +7,16 @@ import zlib
 from typing import Any
 
 import numpy as np
-from pydantic import Field
 
 from mapf.learn.runner import sample_training_goals, world_config
 from mapf.learn.schedule import linear_epsilon
-from mapf.wire.keys import ENV_WORKER
 from mapf.wire.messages import TargetMsg
 from mapf.wire.session import query
-from mapf.wire.settings import Id
 from mapf.world.grid import GridWorld
 from services.common import Shell
 from services.env_worker.exchange import Exchange, StepObs
+from services.env_worker.settings import EnvSettings
 from services.env_worker.workers import WorkerDirectory, assign_bodies
-from services.settings import PresetSettings
-
-
-class EnvSettings(PresetSettings):
-    """MAPF_* settings of the env worker (see docs/services.md)."""
-
-    env_id: Id | None = None  # default: the service id (hostname-pid)
-    action_deadline_s: float = Field(1.0, gt=0)  # missing actions after this count as STAY
-    max_episodes: int = Field(0, ge=0)  # 0: until stopped
-    minutes: float = Field(0.0, ge=0)  # 0: until stopped
-    seed: int | None = None  # default: preset seed + crc32(env id)
-    worker_query_timeout_s: float = Field(1.0, gt=0)
-    act_queue: int = Field(1024, ge=1)
 
 
 class EnvWorker:
@@ -147,6 +132,3 @@ class EnvWorker:
 
 def run(settings: EnvSettings, shell: Shell) -> int:
     return EnvWorker(settings, shell).run()
-
-
-SERVICE = ENV_WORKER

@@ -3,7 +3,7 @@
 import sys
 
 from services.common import service_main
-from services.replay.service import SERVICE, ReplaySettings, run
+from services.replay.settings import ReplaySettings
 
 if __name__ == "__main__":
-    sys.exit(service_main(SERVICE, ReplaySettings, run))
+    sys.exit(service_main("replay", ReplaySettings, "services.replay.service"))

@@ -3,7 +3,7 @@
 import sys
 
 from services.common import service_main
-from services.target_averager.service import SERVICE, AveragerSettings, run
+from services.target_averager.settings import AveragerSettings
 
 if __name__ == "__main__":
-    sys.exit(service_main(SERVICE, AveragerSettings, run))
+    sys.exit(service_main("target_averager", AveragerSettings, "services.target_averager.service"))

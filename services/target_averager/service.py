@@ -7,26 +7,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import torch
-from pydantic import Field
 
 from mapf.learn.averaging import slot_weighted_mean
 from mapf.learn.ensemble import init_flat
 from mapf.learn.runner import net_spec
 from mapf.wire.arrays import crc32
 from mapf.wire.codec import encode
-from mapf.wire.keys import AGENT_WORKER, TARGET_AVERAGER
+from mapf.wire.keys import AGENT_WORKER
 from mapf.wire.liveliness import LivelinessWatcher
 from mapf.wire.messages import TargetMsg, WeightsMsg, WireSpec
 from services.common import Shell
-from services.settings import TorchSettings
-
-
-class AveragerSettings(TorchSettings):
-    """MAPF_* settings of the target averager (see docs/services.md)."""
-
-    # A round closes when every worker live at its first weights has sent, or this long after.
-    round_deadline_s: float = Field(5.0, gt=0)
-    weights_queue: int = Field(64, ge=1)
+from services.target_averager.settings import AveragerSettings
 
 
 @dataclass
@@ -149,6 +140,3 @@ class TargetAverager:
 def run(settings: AveragerSettings, shell: Shell) -> int:
     settings.apply_torch()
     return TargetAverager(settings, shell).run()
-
-
-SERVICE = TARGET_AVERAGER

@@ -9,10 +9,10 @@ import sys
 import pytest
 
 from mapf.wire.settings import SettingsError, load_settings
-from services.agent_worker.service import AgentSettings
-from services.env_worker.service import EnvSettings
-from services.replay.service import ReplaySettings
-from services.target_averager.service import AveragerSettings
+from services.agent_worker.settings import AgentSettings
+from services.env_worker.settings import EnvSettings
+from services.replay.settings import ReplaySettings
+from services.target_averager.settings import AveragerSettings
 from tests.integration.services_helpers import ROOT
 
 BAD = [  # service, variable, value, what the message must say

@@ -1,0 +1,31 @@
+"""MAPF_* settings of an agent worker."""
+
+from __future__ import annotations
+
+from pydantic import Field, field_validator
+
+from services.settings import TorchSettings
+
+
+class AgentSettings(TorchSettings):
+    """MAPF_* settings of an agent worker (see docs/services.md)."""
+
+    slots: int | None = Field(None, ge=1)  # default: the preset's slots
+    device: str = "cpu"
+    seed: int | None = None  # acting rng; default: preset seed + crc32(service id)
+    target_wait_s: float = Field(5.0, ge=0)  # at start: how long to try fetching θ⁻
+    sample_timeout_s: float = Field(2.0, gt=0)
+    not_yet_backoff_s: float = Field(0.2, ge=0)
+    obs_queue: int = Field(256, ge=1)
+
+    @field_validator("device")
+    @classmethod
+    def _device(cls, v: str) -> str:
+        if v != "cpu" and v != "cuda" and not v.startswith("cuda:"):
+            raise ValueError(f"choose cpu, cuda or cuda:N (got {v!r})")
+        if v.startswith("cuda"):
+            import torch  # only here: a bad setting should fail before torch loads
+
+            if not torch.cuda.is_available():
+                raise ValueError(f"{v}: CUDA is not available on this machine")
+        return v
