@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import signal
 from collections import defaultdict
 from collections.abc import Callable
 
@@ -49,8 +50,11 @@ def test_episodes_with_the_test_as_agent_worker(
     services: Services, monitor: Monitor, open_client: Open, keys: Keys
 ) -> None:
     agent = FakeAgent(open_client(), keys, "fa", slots=2, policy=random_policy())
-    services.start("env_worker", "env1", preset_overrides=SHORT, action_deadline_s=2.0)
-    wait_until(lambda: len(monitor.poll() or monitor.episodes) >= 3, 60, "3 episodes")
+    proc = services.start(
+        "env_worker", "env1", preset_overrides=SHORT, action_deadline_s=2.0, max_episodes=3
+    )
+    assert services.stop(proc, sig=None, timeout_s=60) == 0  # MAPF_MAX_EPISODES: exits by itself
+    monitor.wait_counter(ENV_WORKER, "env1", "episodes", 3)  # its final metrics
     cfg = get_preset("tiny")
     for i, (env, result) in enumerate(monitor.episodes[:3]):
         assert env == "env1" and result["episode"] == i + 1
@@ -58,8 +62,9 @@ def test_episodes_with_the_test_as_agent_worker(
         assert 0.0 <= result["completion"] <= 1.0 and 1 <= result["steps"] <= 12
         eps = linear_epsilon(i, cfg.eps_start, cfg.eps_end, cfg.eps_decay_episodes)
         assert result["epsilon"] == eps
-    counters = monitor.counters(ENV_WORKER, "env1")  # while the agent still answers
-    assert counters["episodes"] >= 3 and counters["missing_actions"] == 0
+    counters = monitor.counters(ENV_WORKER, "env1")
+    assert counters["episodes"] == 3 and counters["missing_actions"] == 0
+    assert len(monitor.episodes) == 3
     agent.close()
     episodes = by_episode(agent.obs)
     for e in range(3):
@@ -72,7 +77,7 @@ def test_silent_and_dead_workers_never_stall_an_episode(
 ) -> None:
     talker = FakeAgent(open_client(), keys, "talker", slots=1, policy=random_policy())
     silent = FakeAgent(open_client(), keys, "silent", slots=1, policy=lambda m: None)
-    services.start("env_worker", "env1", preset_overrides=SHORT, action_deadline_s=0.3)
+    proc = services.start("env_worker", "env1", preset_overrides=SHORT, action_deadline_s=0.3)
     wait_until(lambda: monitor.poll() or monitor.episodes, 60, "an episode")
     _, result = monitor.episodes[0]
     assert result["workers"] == 2 and result["missing_actions"] > 0
@@ -82,4 +87,5 @@ def test_silent_and_dead_workers_never_stall_an_episode(
     wait_until(lambda: monitor.poll() or len(monitor.episodes) >= n_before + 2, 60, "more")
     later = monitor.episodes[-1][1]
     assert later["workers"] == 1 and later["missing_actions"] == 0 and talker_bodies >= 1
+    assert services.stop(proc, signal.SIGINT) == 0  # Ctrl-C: the same clean stop
     talker.close()
