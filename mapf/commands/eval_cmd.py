@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 from pathlib import Path
 from typing import Any
@@ -63,6 +64,12 @@ def _resolve(args: argparse.Namespace) -> tuple[TrainConfig | None, int, int, in
     return cfg, size, k, steps
 
 
+def _default_plot(run_dir: Path | None, stem: str) -> Path:
+    """RUN_DIR/eval/<stem>.png, or ./<stem>.png for baselines without a run."""
+    safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", stem)
+    return (run_dir / "eval" if run_dir else Path(".")) / f"eval-{safe}.png"
+
+
 def run(args: argparse.Namespace) -> int:
     cfg, size, k, steps = _resolve(args)
     pattern = PatternSpec(shape=args.shape, text=args.text, file=args.pattern_file)
@@ -80,9 +87,11 @@ def run(args: argparse.Namespace) -> int:
         on_episode=on_episode,
     )
     summary["policy"] = args.policy
-    plot = args.plot or (args.json.with_suffix(".png") if args.json else None)
-    if plot is not None:
-        write_plot({args.policy: results}, steps, plot, f"{pattern.label} {size}x{size}")
+    plot = args.plot or (args.json.with_suffix(".png") if args.json else _default_plot(
+        args.run_dir, f"{pattern.label}-{args.policy}-{size}"))
+    plot.parent.mkdir(parents=True, exist_ok=True)
+    write_plot({args.policy: results}, steps, plot, f"{pattern.label} {size}x{size}")
+    print(f"completion-over-time plot: {plot}", file=sys.stderr)
     print(f"{args.policy} on {pattern.label} {size}x{size}: "
           f"completion {summary['completion']:.3f}, "
           f"success {summary['success']:.2f}, steps to 85% {summary['steps_to_85']}, "

@@ -113,3 +113,15 @@ def test_bench_world_prints_json_last_line() -> None:
     assert done.returncode == 0, done.stderr
     result = json.loads(done.stdout.strip().splitlines()[-1])
     assert result["agent_steps_per_s"] > 0 and result["ratio"] > 1
+
+
+def test_eval_always_writes_a_completion_plot(tmp_path: Path) -> None:
+    done = subprocess.run(
+        [sys.executable, "-m", "mapf.cli", "eval", "--policy", "greedy", "--text", "HI",
+         "--size", "24", "--k", "2", "--steps", "20", "--episodes", "1"],
+        capture_output=True, text=True, cwd=tmp_path, timeout=120,
+    )
+    assert done.returncode == 0, done.stderr
+    plots = list(tmp_path.glob("eval-*.png"))
+    assert len(plots) == 1 and plots[0].stat().st_size > 0
+    assert json.loads(done.stdout.strip().splitlines()[-1])["pattern"] == "text:HI"
