@@ -112,7 +112,7 @@ class Shell:
         self.rejections = Rejections(self.log)
         self.seqs = SeqTracker()
         self.stamper = Stamper(self.id)
-        self.session: zenoh.Session = open_session(settings)
+        self.session: zenoh.Session = open_session(settings, stop=stop)
         self.pubs = Publishers(self.session)
         self.metrics_key = self.keys.metrics(service, self.id)
         self._subs: dict[str, BoundedSubscriber] = {}
@@ -299,6 +299,8 @@ def service_main(service: str, settings_cls: type[S], module: str) -> int:
     try:
         shell = Shell(service, settings, stop)
     except SessionError as e:
+        if stop.is_set():  # asked to stop before any router answered: a clean exit
+            return 0
         logging.getLogger(f"services.{service}").error("%s", e)
         return EXIT_NO_ROUTER
     with shell:

@@ -30,11 +30,13 @@ def open_session(
     timeout_s: float | None = None,
     initial_s: float | None = None,
     max_s: float | None = None,
+    stop: threading.Event | None = None,
 ) -> zenoh.Session:
     """zenoh.open with exponential backoff: a client open raises at once while no router is up.
 
     Retry limits come from the settings (connect_timeout_s, retry_initial_s, retry_max_s)
-    unless given. Once open, zenoh itself reconnects and re-declares on router restarts.
+    unless given; a set `stop` event ends the retrying (SessionError) at once. Once open,
+    zenoh itself reconnects and re-declares on router restarts.
     """
     z = conf.zenoh if isinstance(conf, ServiceSettings) else conf
     if isinstance(z, ZenohSettings):
@@ -59,7 +61,11 @@ def open_session(
                 raise SessionError(f"zenoh.open failed {attempt} times in {timeout_s}s: {e}") from e
             if attempt == 1:
                 log.info("zenoh.open failed (%s); retrying for up to %.0fs", e, timeout_s)
-            time.sleep(min(delay, left))
+            if stop is not None:
+                if stop.wait(min(delay, left)):
+                    raise SessionError("stopped while waiting for the router") from e
+            else:
+                time.sleep(min(delay, left))
             delay = min(delay * 2, max_s)
 
 

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
+import time
 
 import pytest
 
+from mapf.wire.session import free_tcp_endpoint
 from mapf.wire.settings import SettingsError, load_settings
 from services.agent_worker.settings import AgentSettings
 from services.env_worker.settings import EnvSettings
@@ -66,3 +69,19 @@ def test_replay_limiter_settings_are_checked_together(monkeypatch: pytest.Monkey
     monkeypatch.setenv("MAPF_ERROR_BUFFER", "2")  # Reverb's rule: >= max(1, SPI)
     with pytest.raises(SettingsError, match=r"MAPF_ERROR_BUFFER: must be >= max\(1, "):
         load_settings(ReplaySettings)
+
+
+def test_no_router_exits_3_and_a_stop_while_waiting_is_clean() -> None:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("MAPF_")}
+    env["MAPF_ZENOH__CONNECT"] = free_tcp_endpoint()  # nobody listens there
+    cmd = [sys.executable, "-m", "services.replay"]
+    gives_up = subprocess.Popen(cmd, cwd=ROOT, env={**env, "MAPF_ZENOH__CONNECT_TIMEOUT_S": "1"},
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    waiting = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
+                               stderr=subprocess.PIPE, text=True)
+    out, _ = gives_up.communicate(timeout=60)
+    assert gives_up.returncode == 3 and "zenoh.open failed" in out
+    time.sleep(1.0)  # well inside its 30 s of retrying
+    waiting.send_signal(signal.SIGTERM)
+    t0 = time.monotonic()
+    assert waiting.wait(10) == 0 and time.monotonic() - t0 < 5
