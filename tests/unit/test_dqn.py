@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-
 import numpy as np
 import pytest
 import torch
@@ -14,16 +12,6 @@ from mapf.learn.replay import TransitionBatch
 from mapf.learn.schedule import linear_epsilon
 
 SPEC = NetSpec(obs_dim=10, n_actions=4, hidden=(8, 8))
-
-
-@pytest.fixture(autouse=True)
-def _one_torch_thread() -> Iterator[None]:
-    # Tiny tensors gain nothing from threads, and on 2 shared cores an intra-op thread that
-    # is descheduled stalls every GEMM by a scheduler quantum (~100x slower seen).
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
 
 
 def random_batch(n_slots: int, b: int = 6, seed: int = 0) -> SlotBatch:

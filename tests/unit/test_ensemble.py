@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-
 import pytest
 import torch
 from torch import nn
@@ -11,16 +9,6 @@ from torch import nn
 from mapf.learn.ensemble import NetSpec, SlotEnsemble, flat_layout, init_flat, mlp_forward
 
 SPEC = NetSpec(obs_dim=11, n_actions=5, hidden=(7, 6))
-
-
-@pytest.fixture(autouse=True)
-def _one_torch_thread() -> Iterator[None]:
-    # Tiny tensors gain nothing from threads, and on 2 shared cores an intra-op thread that
-    # is descheduled stalls every GEMM by a scheduler quantum (~100x slower seen).
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
 
 
 def distinct_ensemble(n_slots: int = 4) -> SlotEnsemble:
