@@ -124,7 +124,7 @@ class Monitor:
     def counter(self, service: str, id: str, name: str) -> int | float:
         return self.counters(service, id).get(name, 0)
 
-    def wait_alive(self, service: str, id: str, timeout_s: float = 30) -> None:
+    def wait_alive(self, service: str, id: str, timeout_s: float = 90) -> None:
         key = self.keys.alive(service, id)
         assert self.alive.wait(lambda m: key in m, timeout_s), f"{service}/{id} never came up"
 
@@ -133,7 +133,7 @@ class Monitor:
         assert self.alive.wait(lambda m: key not in m, timeout_s), f"{service}/{id} still alive"
 
     def wait_counter(
-        self, service: str, id: str, name: str, at_least: float, timeout_s: float = 30
+        self, service: str, id: str, name: str, at_least: float, timeout_s: float = 60
     ) -> float:
         try:
             wait_until(lambda: self.counter(service, id, name) >= at_least, timeout_s, name)

@@ -54,7 +54,7 @@ def next_target(sub: BoundedSubscriber, timeout_s: float = 10) -> TargetMsg:
 def test_rounds_membership_deadline_and_late_joiners(
     services: Services, monitor: Monitor, open_client: Open, keys: Keys
 ) -> None:
-    services.start("target_averager", "avg", round_deadline_s=3)
+    services.start("target_averager", "avg", round_deadline_s=6)
     monitor.wait_alive(TARGET_AVERAGER, "avg")
     s = open_client()
     (v0,) = query(s, keys.target("0"), timeout_s=5)
@@ -82,7 +82,7 @@ def test_rounds_membership_deadline_and_late_joiners(
     w2.send(1)  # stale
     w2.send(9, WireSpec(obs_dim=4, n_actions=5, hidden=(3,)))  # another network entirely
     c = w1.send(3)
-    t3 = next_target(sub, timeout_s=2.0)  # no deadline wait: w1 is the only live worker
+    t3 = next_target(sub, timeout_s=4.0)  # no deadline wait: w1 is the only live worker
     assert t3.version == 3 and t3.contributors == ["w1"]
     assert np.allclose(t3.theta, c / 3, atol=1e-6)
     (late,) = query(s, keys.target("0"), timeout_s=5)

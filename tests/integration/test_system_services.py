@@ -47,14 +47,17 @@ def test_tiny_trains_through_zenoh(
     procs = [
         services.start("replay", "rep"), services.start("target_averager", "avg"),
         services.start("agent_worker", "w1"), services.start("agent_worker", "w2"),
-        services.start("env_worker", "env1"),
     ]
+    for w in ("w1", "w2"):  # so that every episode maps bodies onto both
+        monitor.wait_alive(AGENT_WORKER, w)
+    # A generous deadline: on two shared cores a reply can be slow; a missing one is a bug.
+    procs.append(services.start("env_worker", "env1", action_deadline_s=5))
     t3 = targets.wait(lambda t: t.version >= 3, 150, "θ⁻ version 3")
-    assert t3.contributors == ["w1", "w2"] and t3.slot_count == 16
+    assert t3.contributors == ["w1", "w2"] and t3.slot_count == 16, t3.contributors
     monitor.poll()
     assert len(monitor.episodes) >= 3
     for _, result in monitor.episodes:
-        assert 0.0 <= result["completion"] <= 1.0 and result["workers"] == 2
+        assert 0.0 <= result["completion"] <= 1.0 and result["workers"] == 2, result
     for w in ("w1", "w2"):
         assert monitor.counter(AGENT_WORKER, w, "updates") > 0
         assert monitor.counter(AGENT_WORKER, w, "target_version") >= 2
@@ -64,8 +67,9 @@ def test_tiny_trains_through_zenoh(
     t0 = time.monotonic()
     for p in procs:  # all at once, as on Ctrl-C
         p.popen.send_signal(signal.SIGTERM)
-    assert [services.stop(p, sig=None) for p in procs] == [0] * len(procs)
-    assert time.monotonic() - t0 < 8
+    assert [services.stop(p, sig=None, timeout_s=30) for p in procs] == [0] * len(procs)
+    # Each stops in ~2-3 s here; five at once on two cores shared with other runs take longer.
+    assert time.monotonic() - t0 < 20
 
 
 def test_workers_join_and_die_and_the_replay_restarts(
