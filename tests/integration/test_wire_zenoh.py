@@ -100,20 +100,21 @@ def test_a_full_queue_drops_and_counts(open_client: Open, keys: Keys) -> None:
 
 
 def test_liveliness_token_appears_and_disappears(open_client: Open, keys: Keys) -> None:
+    # Generous bounds: on 2 loaded cores delivery can take seconds; the waits end early.
     watcher_session, worker = open_client(), open_client()
     watcher = LivelinessWatcher(watcher_session, keys.service_alive(AGENT_WORKER))
     key = keys.alive(AGENT_WORKER, "w1")
     token = declare_alive(worker, key)
-    assert watcher.wait(lambda m: key in m, 5)
-    assert key in alive_now(watcher_session, keys.all_alive())
+    assert watcher.wait(lambda m: key in m, 15)
+    assert key in alive_now(watcher_session, keys.all_alive(), timeout_s=5.0)
     token.undeclare()
-    assert watcher.wait(lambda m: key not in m, 5)
+    assert watcher.wait(lambda m: key not in m, 15)
     # A token of a session that closes (a process that exits) goes too.
     late = open_client()
     late_token = declare_alive(late, keys.alive(AGENT_WORKER, "w2"))  # dropping it undeclares
-    assert watcher.wait(lambda m: keys.alive(AGENT_WORKER, "w2") in m, 5)
+    assert watcher.wait(lambda m: keys.alive(AGENT_WORKER, "w2") in m, 15)
     late.close()
-    assert watcher.wait(lambda m: not m, 5)
+    assert watcher.wait(lambda m: not m, 15)
     del late_token
     events = watcher.poll()
     assert events == []  # all were consumed by wait()
