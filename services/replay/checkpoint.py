@@ -3,14 +3,12 @@
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 from mapf.learn.replay import ReplayTable, SampleToInsertRatio
+from mapf.rundir import write_json_atomic
 
 DONE = "DONE.json"
 
@@ -22,19 +20,6 @@ class Restored:
     path: Path
 
 
-def _write_json_atomic(path: Path, data: dict[str, Any]) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(data, fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def save(directory: Path, table: ReplayTable, seq_state: list[list[str | int]]) -> Path:
     """Write a new table file, then DONE.json pointing at it, then drop older table files.
 
@@ -44,7 +29,7 @@ def save(directory: Path, table: ReplayTable, seq_state: list[list[str | int]]) 
     directory.mkdir(parents=True, exist_ok=True)
     name = f"replay-{table.inserts:012d}-{time.time_ns()}.npz"
     table.save(directory / name)
-    _write_json_atomic(directory / DONE, {
+    write_json_atomic(directory / DONE, {
         "file": name, "inserts": table.inserts, "size": table.size,
         "seq": seq_state, "saved_at": time.time(),
     })
