@@ -6,12 +6,13 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from mapf.commands import bench_cmd, eval_cmd, suite_cmd, train_cmd
+from mapf.commands import bench_cmd, eval_cmd, suite_cmd, train_cmd, up_cmd
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mapf", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
+    up_cmd.add_parser(sub)
     train_cmd.add_parser(sub)
     eval_cmd.add_parser(sub)
     suite_cmd.add_parser(sub)

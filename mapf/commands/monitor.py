@@ -1,0 +1,190 @@
+"""`mapf up`'s view of the run: metrics and θ⁻ from zenoh into the run directory."""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import zenoh
+
+from mapf.learn.ensemble import init_flat
+from mapf.learn.presets import TrainConfig
+from mapf.learn.runner import net_spec
+from mapf.rundir import RunDir, write_json_atomic
+from mapf.wire.codec import Rejections
+from mapf.wire.keys import AGENT_WORKER, ENV_WORKER, REPLAY, Keys
+from mapf.wire.liveliness import LivelinessWatcher
+from mapf.wire.messages import CtlMsg, MetricsMsg, TargetMsg, WireSpec
+from mapf.wire.seq import SeqTracker
+from mapf.wire.session import BoundedSubscriber, query, undeclare_all
+
+log = logging.getLogger("mapf.up")
+
+
+class Monitor:
+    """Subscribes to metrics, θ⁻ and ctl/stop; writes metrics.jsonl/TensorBoard and target.pt.
+
+    Every episode result an env worker publishes becomes one metrics.jsonl line, numbered
+    run-wide and completed with the other services' latest counters (updates, loss, replay
+    size), so the file reads like `train --local`'s.
+    """
+
+    def __init__(
+        self, session: zenoh.Session, keys: Keys, team: str, run_dir: RunDir, cfg: TrainConfig
+    ) -> None:
+        self.session, self.keys, self.team = session, keys, team
+        self.run_dir, self.cfg = run_dir, cfg
+        self.spec = WireSpec.of(net_spec(cfg))
+        self.rejections = Rejections(log)
+        self.seqs = SeqTracker()  # gaps in metrics seq = episode lines we never saw
+        # Large queue: a burst of episode results while we write TensorBoard must not drop.
+        self.metrics = BoundedSubscriber(session, keys.all_metrics(), maxsize=65_536)
+        self.targets = BoundedSubscriber(session, keys.target(team), maxsize=8)
+        self.ctl = BoundedSubscriber(session, keys.ctl("stop"), maxsize=16)
+        self.alive = LivelinessWatcher(session, keys.all_alive())
+        self.latest: dict[tuple[str, str], dict[str, int | float]] = {}
+        self.episodes = 0
+        self.target_version = -1
+        self.target_flat: torch.Tensor | None = None
+        self.stop_asked: str | None = None  # reason of a ctl/stop seen on the run
+        self.start: float | None = None
+
+    # ---- what is up ------------------------------------------------------------------------
+    def alive_ids(self) -> set[str]:
+        """Service ids with a liveliness token now; the first env worker's starts the clock."""
+        members = self.alive.members()
+        if self.start is None and any(f"/{ENV_WORKER}/" in k for k in members):
+            self.start_clock()
+        return {k.rsplit("/", 1)[-1] for k in members}
+
+    def start_clock(self) -> None:
+        """Rates (env-steps/s, updates/s) and wall_s count from here: episodes have begun.
+
+        An env worker starts episodes as soon as some agent worker is up, possibly before
+        every service is, so the clock starts with it, not when all are up.
+        """
+        if self.start is None:
+            self.start = time.monotonic()
+
+    # ---- polling ---------------------------------------------------------------------------
+    def poll(self) -> list[dict[str, Any]]:
+        """Take everything received; returns the episode records written since the last poll."""
+        records = []
+        for r in self.metrics.drain():
+            msg = self.rejections.decode(MetricsMsg, r.key, r.payload)
+            if msg is None:
+                continue
+            self.seqs.observe(msg.producer, msg.epoch, msg.seq, r.key)
+            self.latest[(msg.service, msg.id)] = dict(msg.counters)
+            if msg.service == ENV_WORKER and msg.episode_result is not None:
+                records.append(self._record(dict(msg.episode_result)))
+        newest: TargetMsg | None = None
+        for r in self.targets.drain():
+            t = self.rejections.decode(TargetMsg, r.key, r.payload)
+            if t is not None and (newest is None or t.version > newest.version):
+                newest = t
+        if newest is not None:
+            self.take_target(newest)
+        for r in self.ctl.drain():
+            c = self.rejections.decode(CtlMsg, r.key, r.payload)
+            if c is not None:
+                self.stop_asked = c.reason or "ctl/stop"
+        return records
+
+    def total(self, service: str, name: str) -> float:
+        return sum(float(c.get(name, 0)) for (s, _), c in self.latest.items() if s == service)
+
+    def _mean(self, service: str, name: str) -> float | None:
+        vals = [float(c[name]) for (s, _), c in self.latest.items() if s == service and name in c]
+        return float(np.mean(vals)) if vals else None
+
+    def _record(self, result: dict[str, Any]) -> dict[str, Any]:
+        self.episodes += 1
+        self.start_clock()
+        assert self.start is not None
+        elapsed = max(time.monotonic() - self.start, 1e-9)
+        env_steps = int(self.total(ENV_WORKER, "env_steps"))
+        updates = int(self.total(AGENT_WORKER, "updates"))
+        rec = {
+            **result,
+            "env_episode": result.get("episode"),  # the env worker's own count (drives its ε)
+            "episode": self.episodes,
+            "success": float(bool(result.get("success"))),
+            "env_steps": env_steps,
+            "updates": updates,
+            "loss": self._mean(AGENT_WORKER, "loss"),
+            "q_mean": self._mean(AGENT_WORKER, "q_mean"),
+            "replay_size": int(self.total(REPLAY, "size")),
+            "target_version": max(self.target_version, 0),
+            "env_steps_per_s": env_steps / elapsed,
+            "updates_per_s": updates / elapsed,
+            "wall_s": elapsed,
+        }
+        self.run_dir.log(rec, env_steps)
+        return rec
+
+    # ---- θ⁻ --------------------------------------------------------------------------------
+    def fetch_target(self, timeout_s: float = 2.0) -> None:
+        """Ask the averager for its newest θ⁻ (a broadcast may have been lost or not yet seen)."""
+        for r in query(self.session, self.keys.target(self.team), timeout_s=timeout_s):
+            if r.kind == "reply":
+                t = self.rejections.decode(TargetMsg, r.key, r.payload)
+                if t is not None:
+                    self.take_target(t)
+
+    def take_target(self, t: TargetMsg) -> None:
+        if t.team != self.team or t.spec != self.spec:
+            log.warning("ignoring θ⁻ of team %r spec %r", t.team, t.spec)
+            return
+        if t.version <= self.target_version:
+            return
+        self.target_version = t.version
+        self.target_flat = torch.from_numpy(np.array(t.theta, dtype=np.float32))
+        self.save_target()
+
+    def ensure_target(self) -> torch.Tensor:
+        """θ⁻ for evaluation; without any broadcast, version 0 (the common initial network)."""
+        if self.target_flat is None:
+            log.warning("no θ⁻ received from the averager; target.pt holds version 0")
+            self.target_version = 0
+            self.target_flat = init_flat(net_spec(self.cfg), self.cfg.seed)
+            self.save_target()
+        return self.target_flat
+
+    def save_target(self) -> None:
+        """target.pt in `train --local`'s format (what `mapf eval` loads), written atomically."""
+        assert self.target_flat is not None
+        path = self.run_dir.path / "target.pt"
+        tmp = path.with_name("target.pt.tmp")
+        torch.save({
+            "flat": self.target_flat,
+            "spec": {"obs_dim": self.spec.obs_dim, "n_actions": self.spec.n_actions,
+                     "hidden": list(self.spec.hidden)},
+            "version": self.target_version, "k": self.cfg.k,
+            "env_steps": int(self.total(ENV_WORKER, "env_steps")),
+        }, tmp)
+        tmp.replace(path)
+
+    # ---- the end ---------------------------------------------------------------------------
+    def summary(self) -> dict[str, Any]:
+        """What the monitor itself saw: lost metrics, rejected messages, queue drops."""
+        return {
+            "episodes_logged": self.episodes, "target_version": self.target_version,
+            "metrics_queue_dropped": self.metrics.dropped, "rejected": self.rejections.as_dict(),
+            **self.seqs.counters(),
+        }
+
+    def write_counters(self, path: Path, exit_codes: Mapping[str, int | None]) -> None:
+        """Every service's last counters, the monitor's own and the exit codes, for debugging."""
+        data: dict[str, Any] = {f"{s}/{i}": c for (s, i), c in sorted(self.latest.items())}
+        data["mapf_up/monitor"] = self.summary()
+        data["mapf_up/exit_codes"] = dict(exit_codes)
+        write_json_atomic(path, data)
+
+    def close(self) -> None:
+        undeclare_all(self.metrics, self.targets, self.ctl, self.alive)
