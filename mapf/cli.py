@@ -1,4 +1,4 @@
-"""The `mapf` command: train, eval, suite, bench."""
+"""The `mapf` command: up (services over zenoh), train, eval, suite, bench."""
 
 from __future__ import annotations
 
