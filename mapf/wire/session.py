@@ -77,23 +77,32 @@ def free_tcp_endpoint(host: str = "127.0.0.1") -> str:
 
 
 class Router:
-    """A router-mode Python session listening on `endpoint`: a real router, no binary needed."""
+    """A router-mode Python session: a real router, no binary needed.
 
-    def __init__(self, endpoint: str | None = None, config_file: str | None = None) -> None:
-        tries = 1 if endpoint is not None else 5  # a picked free port may be taken meanwhile
+    `endpoint` is one endpoint or a list; None picks a free loopback port, unless the config
+    file is given, whose own listen endpoints then stand (`endpoints` is then empty).
+    """
+
+    def __init__(
+        self, endpoint: str | list[str] | None = None, config_file: str | None = None
+    ) -> None:
+        fixed = [endpoint] if isinstance(endpoint, str) else endpoint
+        tries = 1 if fixed is not None or config_file else 5  # a free port may be taken meanwhile
         last: Exception | None = None
         for _ in range(tries):
-            ep = endpoint or free_tcp_endpoint()
+            eps = fixed if fixed is not None else ([] if config_file else [free_tcp_endpoint()])
             conf = zenoh.Config.from_file(config_file) if config_file else zenoh.Config()
             conf.insert_json5("mode", json.dumps("router"))
-            conf.insert_json5("listen/endpoints", json.dumps([ep]))
+            if eps:
+                conf.insert_json5("listen/endpoints", json.dumps(eps))
             conf.insert_json5("scouting/multicast/enabled", "false")
             try:
                 self.session = zenoh.open(conf)
             except zenoh.ZError as e:
                 last = e
                 continue
-            self.endpoint = ep
+            self.endpoints = list(eps)
+            self.endpoint = eps[0] if eps else ""
             return
         raise SessionError(f"router could not listen: {last}")
 
