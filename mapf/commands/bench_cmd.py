@@ -10,7 +10,7 @@ from typing import Any
 def add_parser(sub: Any) -> None:
     p = sub.add_parser("bench", help="benchmarks (last line: one JSON object)")
     which = p.add_subparsers(dest="bench", required=True)
-    w = which.add_parser("world", help="agent-steps/s of step + observe")
+    w = which.add_parser("world", help="agent-steps/s of step + observe vs a naive loop")
     w.add_argument("--size", type=int, default=150)
     w.add_argument("--agents", type=int, default=550)
     w.add_argument("--k", type=int, default=6)
@@ -18,10 +18,74 @@ def add_parser(sub: Any) -> None:
     w.add_argument("--seed", type=int, default=0)
     w.set_defaults(func=run_world)
 
+    r = which.add_parser("replay", help="replay service insert/sample transitions/s over zenoh "
+                                        "vs the bare table")
+    r.add_argument("--batch", type=int, default=512, help="transitions per insert message")
+    r.add_argument("--messages", type=int, default=2000, help="insert messages per round")
+    r.add_argument("--sample-n", type=int, default=1024, help="transitions per sample query")
+    r.add_argument("--samples", type=int, default=600, help="sample queries per round")
+    r.add_argument("--in-flight", type=int, default=4, help="sample queries kept in flight")
+    r.add_argument("--repeats", type=int, default=3)
+    r.set_defaults(func=run_replay)
+
+    a = which.add_parser("averaging", help="one θ⁻ round over zenoh vs in-process averaging")
+    a.add_argument("--preset", default="paper")
+    a.add_argument("--workers", type=int, default=8)
+    a.add_argument("--slots", type=int, default=700)
+    a.add_argument("--rounds", type=int, default=20)
+    a.set_defaults(func=run_averaging)
+
+    e = which.add_parser("e2e", help="env-steps/s of `mapf up` vs `mapf train --local`")
+    e.add_argument("--preset", default="small")
+    e.add_argument("--minutes", type=float, default=2.0, help="length of each run")
+    e.add_argument("--repeats", type=int, default=1)
+    e.add_argument("--agent-workers", type=int, default=2)
+    e.add_argument("--local-threads", type=int, default=2,
+                   help="torch threads of the in-process baseline (both cores)")
+    e.set_defaults(func=run_e2e)
+
+
+def _positive(args: argparse.Namespace, *names: str) -> None:
+    for n in names:
+        if getattr(args, n) <= 0:
+            raise ValueError(f"--{n.replace('_', '-')} must be positive, got {getattr(args, n)}")
+
 
 def run_world(args: argparse.Namespace) -> int:
     from bench.world import run
 
     result = run(size=args.size, agents=args.agents, k=args.k, steps=args.steps, seed=args.seed)
     print(json.dumps(result))
+    return 0
+
+
+def run_replay(args: argparse.Namespace) -> int:
+    from bench.replay import run
+
+    _positive(args, "batch", "messages", "sample_n", "samples", "in_flight", "repeats")
+    print(json.dumps(run(args.batch, args.messages, args.sample_n, args.samples,
+                         args.in_flight, args.repeats)))
+    return 0
+
+
+def run_averaging(args: argparse.Namespace) -> int:
+    from bench.averaging import run
+    from mapf.learn.presets import get_preset
+
+    _positive(args, "workers", "slots", "rounds")
+    get_preset(args.preset)  # an unknown preset: a clear error before anything starts
+    if args.workers > args.slots:
+        raise ValueError(f"--workers {args.workers} exceeds --slots {args.slots}")
+    print(json.dumps(run(args.preset, args.workers, args.slots, args.rounds)))
+    return 0
+
+
+def run_e2e(args: argparse.Namespace) -> int:
+    from bench.e2e import run
+    from mapf.learn.presets import get_preset
+
+    _positive(args, "minutes", "repeats", "agent_workers", "local_threads")
+    get_preset(args.preset)
+    print(json.dumps(run(args.preset, args.minutes, args.repeats, args.local_threads,
+                         args.agent_workers)))
     return 0
