@@ -1,4 +1,4 @@
-"""The `mapf` command: up (services over zenoh), train, eval, suite, bench, router."""
+"""The `mapf` command: up (services over zenoh), train, eval, suite, compare, bench, router."""
 
 from __future__ import annotations
 
@@ -6,7 +6,15 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from mapf.commands import bench_cmd, eval_cmd, router_cmd, suite_cmd, train_cmd, up_cmd
+from mapf.commands import (
+    bench_cmd,
+    compare_cmd,
+    eval_cmd,
+    router_cmd,
+    suite_cmd,
+    train_cmd,
+    up_cmd,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -16,6 +24,7 @@ def build_parser() -> argparse.ArgumentParser:
     train_cmd.add_parser(sub)
     eval_cmd.add_parser(sub)
     suite_cmd.add_parser(sub)
+    compare_cmd.add_parser(sub)
     bench_cmd.add_parser(sub)
     router_cmd.add_parser(sub)
     return parser
