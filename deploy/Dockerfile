@@ -1,0 +1,49 @@
+# syntax=docker/dockerfile:1
+# One image for every MAPF-DQN service: `python -m services.<name>` (compose's `command:`), and
+# the `mapf` and `zenoh` commands. Build from the repository root (compose: context `..`):
+#   docker build -f deploy/Dockerfile -t mapf-dqn .
+# CPU torch by default. A CUDA build takes torch from another PyTorch index, e.g.
+#   docker build -f deploy/Dockerfile -t mapf-dqn:cuda \
+#     --build-arg TORCH_INDEX_URL=https://download.pytorch.org/whl/cu128 .
+# (the CUDA wheels bring their own CUDA runtime; the host needs the NVIDIA container toolkit).
+
+ARG PYTHON_IMAGE=python:3.11-slim
+
+# ---- build: a virtualenv with torch, then the project (non-editable) ----------------------
+FROM ${PYTHON_IMAGE} AS build
+ARG TORCH_VERSION=2.13.0
+ARG TORCH_INDEX_URL=https://download.pytorch.org/whl/cpu
+ENV PIP_NO_CACHE_DIR=1 \
+    PIP_DISABLE_PIP_VERSION_CHECK=1 \
+    VIRTUAL_ENV=/opt/venv \
+    PATH=/opt/venv/bin:$PATH
+RUN python -m venv /opt/venv
+# torch first, from its own index: the project's `torch>=2.13` is then already satisfied, so
+# the project install below never pulls a CUDA build (and its ~3 GB of nvidia-* wheels).
+RUN pip install --index-url "${TORCH_INDEX_URL}" "torch==${TORCH_VERSION}"
+WORKDIR /src
+COPY pyproject.toml README.md ./
+COPY mapf/ mapf/
+COPY services/ services/
+COPY bench/ bench/
+RUN pip install . \
+ && python -c "import torch, zenoh, mapf.cli, services.common; print('torch', torch.__version__)"
+
+# ---- runtime: the virtualenv only, no source tree, a non-root user -------------------------
+FROM ${PYTHON_IMAGE} AS runtime
+ENV VIRTUAL_ENV=/opt/venv \
+    PATH=/opt/venv/bin:$PATH \
+    PYTHONUNBUFFERED=1 \
+    PYTHONDONTWRITEBYTECODE=1 \
+    MPLBACKEND=Agg
+COPY --from=build /opt/venv /opt/venv
+# /data/checkpoints is where compose mounts the replay's named volume (MAPF_CHECKPOINT_DIR): an
+# empty named volume takes this directory's owner, so the non-root user can write to it.
+RUN groupadd --system --gid 10001 mapf \
+ && useradd --system --uid 10001 --gid mapf --create-home --home-dir /home/mapf mapf \
+ && mkdir -p /data/checkpoints \
+ && chown -R mapf:mapf /data
+USER mapf
+WORKDIR /home/mapf
+# No ENTRYPOINT: compose's `command: ["python", "-m", "services.<name>"]` runs as given.
+CMD ["mapf", "--help"]

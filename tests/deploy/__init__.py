@@ -1,0 +1,1 @@
+"""Checks of deploy/: the Dockerfile, the compose files and the router config."""
