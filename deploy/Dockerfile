@@ -37,11 +37,12 @@ ENV VIRTUAL_ENV=/opt/venv \
     PYTHONDONTWRITEBYTECODE=1 \
     MPLBACKEND=Agg
 COPY --from=build /opt/venv /opt/venv
-# /data/checkpoints is where compose mounts the replay's named volume (MAPF_CHECKPOINT_DIR): an
-# empty named volume takes this directory's owner, so the non-root user can write to it.
+# /data/checkpoints and /data/runs are where compose mounts the replay's and the recorder's
+# named volumes (MAPF_CHECKPOINT_DIR, MAPF_RUN_DIR): an empty named volume takes the
+# directory's owner, so the non-root user can write to it.
 RUN groupadd --system --gid 10001 mapf \
  && useradd --system --uid 10001 --gid mapf --create-home --home-dir /home/mapf mapf \
- && mkdir -p /data/checkpoints \
+ && mkdir -p /data/checkpoints /data/runs \
  && chown -R mapf:mapf /data
 USER mapf
 WORKDIR /home/mapf

@@ -1,4 +1,4 @@
-# One team on one host: the zenoh router and the four services, all configured by MAPF_*
+# One team on one host: the zenoh router, the four services and the recorder, all configured by MAPF_*
 # variables (docs/services.md lists every one; deploy/.env.example documents these).
 #   docker compose -f deploy/compose.yaml --env-file deploy/.env.example up --scale agent_worker=3
 # Agent workers on other machines join with deploy/compose.agents.yaml (MAPF_HUB=tcp/<this-host>:7447).
@@ -134,5 +134,20 @@ services:
     #     reservations:
     #       devices: [{driver: nvidia, count: 1, capabilities: [gpu]}]
 
+  recorder:
+    # The run directory (settings.json, metrics.jsonl, tb/, target.pt) in the `runs` volume:
+    #   docker compose -f deploy/compose.yaml run --rm --no-deps recorder \
+    #     mapf eval /data/runs/${MAPF_RUN:-default} --shape x
+    <<: *mapf-service
+    command: ["python", "-m", "services.recorder"]
+    environment:
+      <<: *mapf-env
+      MAPF_SERVICE_ID: recorder-${MAPF_TEAM:-0}
+      MAPF_RUN_DIR: /data/runs/${MAPF_RUN:-default}
+      MAPF_TARGET_EVERY_S: ${MAPF_TARGET_EVERY_S:-30}
+    volumes:
+      - runs:/data/runs
+
 volumes:
   checkpoints:
+  runs:

@@ -88,7 +88,10 @@ class ServiceSettings(BaseSettings):
     """Settings every service shares; services subclass it for their own MAPF_* fields."""
 
     model_config = SettingsConfigDict(
-        env_prefix=ENV_PREFIX, env_nested_delimiter=NESTED, extra="ignore", frozen=True
+        env_prefix=ENV_PREFIX, env_nested_delimiter=NESTED, extra="ignore", frozen=True,
+        # An empty variable means "not set": compose passes `${VAR:-}` for settings it leaves
+        # to the code's default.
+        env_ignore_empty=True,
     )
 
     run: Id = "default"

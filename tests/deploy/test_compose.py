@@ -20,6 +20,7 @@ from pydantic import BaseModel
 from mapf.wire.settings import ENV_PREFIX, NESTED, ServiceSettings, load_settings
 from services.agent_worker.settings import AgentSettings
 from services.env_worker.settings import EnvSettings
+from services.recorder.settings import RecorderSettings
 from services.replay.settings import ReplaySettings
 from services.target_averager.settings import AveragerSettings
 
@@ -39,6 +40,7 @@ SETTINGS: dict[str, type[ServiceSettings]] = {
     "target_averager": AveragerSettings,
     "env_worker": EnvSettings,
     "agent_worker": AgentSettings,
+    "recorder": RecorderSettings,
 }
 # MAPF_* names the compose files use for interpolation only, never as a service setting.
 COMPOSE_ONLY = {"MAPF_HUB"}
@@ -219,7 +221,7 @@ def test_compose_services(rendered: list[Rendered]) -> None:
     for r in rendered:
         if r.file == COMPOSE:
             assert set(r.services) == {
-                "router", "replay", "target_averager", "env_worker", "agent_worker"
+                "router", "replay", "target_averager", "env_worker", "agent_worker", "recorder",
             }, r.name
             for name in ("replay", "target_averager", "env_worker", "agent_worker"):
                 dep = r.services[name]["depends_on"]
@@ -313,7 +315,8 @@ def test_env_example_variables(rendered: list[Rendered]) -> None:
             assert field_of(SETTINGS[module], name), (name, module)
     # The other way round: each setting a compose file passes on is documented there,
     # except those the compose files fix (named in .env.example's comments).
-    fixed = {"MAPF_SERVICE_ID", "MAPF_ZENOH__MULTICAST_SCOUTING", "MAPF_CHECKPOINT_DIR"}
+    fixed = {"MAPF_SERVICE_ID", "MAPF_ZENOH__MULTICAST_SCOUTING", "MAPF_CHECKPOINT_DIR",
+             "MAPF_RUN_DIR"}
     assert set(used) - set(names) <= fixed, set(used) - set(names) - fixed
 
 
@@ -415,15 +418,21 @@ def test_router_ports_and_config_mount(rendered: list[Rendered]) -> None:
             assert cmd[cmd.index("-e") + 1] == HUB
 
 
-def test_replay_checkpoint_volume(rendered: list[Rendered]) -> None:
+@pytest.mark.parametrize(("service", "var"), [("replay", "MAPF_CHECKPOINT_DIR"),
+                                              ("recorder", "MAPF_RUN_DIR")])
+def test_data_volumes(rendered: list[Rendered], service: str, var: str) -> None:
+    mkdir = re.search(r"mkdir -p ([^\n&\\]+)", DOCKERFILE.read_text())
+    assert mkdir is not None
     for r in (x for x in rendered if x.file == COMPOSE):
-        replay = r.services["replay"]
-        ckpt = environment(replay)["MAPF_CHECKPOINT_DIR"]
-        mounts = {t: s for s, t, _ in _volumes(replay)}
-        assert ckpt in mounts, (r.name, mounts)
-        assert mounts[ckpt] in (r.doc.get("volumes") or {}), "not a named volume"
+        spec = r.services[service]
+        path = environment(spec)[var]
+        assert path is not None, (r.name, var)
+        mounts = {t: s for s, t, _ in _volumes(spec)}
+        mount = next((t for t in mounts if path == t or path.startswith(t + "/")), None)
+        assert mount is not None, (r.name, path, mounts)
+        assert mounts[mount] in (r.doc.get("volumes") or {}), "not a named volume"
         # The image creates it for the non-root user (a new named volume takes its owner).
-        assert f"mkdir -p {ckpt}" in DOCKERFILE.read_text()
+        assert mount in mkdir.group(1).split(), mkdir.group(1)
 
 
 # ---- (f) the Dockerfile ---------------------------------------------------------------------
