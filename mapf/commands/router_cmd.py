@@ -29,6 +29,10 @@ def run(args: argparse.Namespace) -> int:
     if args.config is not None and not args.config.is_file():
         raise FileNotFoundError(f"--config {args.config}: no such file")
     listen = args.listen or ([] if args.config is not None else [DEFAULT_ROUTER])
+    import zenoh
+
+    # RUST_LOG=zenoh::net::routing::interceptor::access_control=debug shows each ACL denial.
+    zenoh.init_log_from_env_or("error")
     stop = threading.Event()
 
     def on_signal(signum: int, frame: FrameType | None) -> None:
