@@ -70,7 +70,7 @@ PRESETS: dict[str, TrainConfig] = {
     # Chosen by measurement on 2 CPU cores (README "Presets"): 8 slots train twice as many env
     # steps per minute as 16 at equal or better completion.
     "small": TrainConfig(
-        name="small", k=4, size_min=16, size_max=28, goals_min=4, goals_max=32, max_steps=100,
+        name="small", k=5, size_min=16, size_max=28, goals_min=4, goals_max=32, max_steps=100,
         eval_size=24, slots=8, hidden=(128, 128), lr=5e-4, gamma=0.95, batch_size=32,
         replay_capacity=200_000, min_replay=2_000, target_every=500, eps_start=0.5,
         eps_end=0.01, eps_decay_episodes=250, episodes=2_000, checkpoint_every=100,
