@@ -31,7 +31,7 @@ x-mapf-env: &mapf-env
   MAPF_ZENOH__CONNECT: ${MAPF_ZENOH__CONNECT:-tcp/router:7447}
   # Docker does not carry multicast: endpoints are always explicit.
   MAPF_ZENOH__MULTICAST_SCOUTING: "false"
-  # A client json5 (TLS, user/password) mounted into the containers: see docs/scaling.md.
+  # A client json5 (TLS, user/password) mounted into the containers: README, "A secure router".
   MAPF_ZENOH__CONFIG_FILE:
   MAPF_ZENOH__CONNECT_TIMEOUT_S: ${MAPF_ZENOH__CONNECT_TIMEOUT_S:-30}
   MAPF_ZENOH__RETRY_INITIAL_S: ${MAPF_ZENOH__RETRY_INITIAL_S:-0.1}
