@@ -488,3 +488,28 @@ def test_dockerfile_copies_what_exists() -> None:
     for src in copied:
         assert (ROOT / src).exists(), f"COPY {src}: missing in the build context"
         assert src.rstrip("/") not in ignored, f"COPY {src}: excluded by .dockerignore"
+
+
+# ---- one code path for `mapf up` and compose ---------------------------------------------------
+def test_up_and_compose_configure_services_the_same_way(
+    rendered: list[Rendered], monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    """Both start `python -m services.<name>` with MAPF_* variables only, read by one loader."""
+    from mapf.cli import build_parser
+    from mapf.commands.up_cmd import make_plan
+
+    plan = make_plan(build_parser().parse_args(["up", "--out", str(tmp_path / "run")]))
+    compose = next(r for r in rendered if r.name == "compose defaults")
+    compose_modules = {module for _, module, _ in python_services(compose)}
+    assert {s.service for s in plan.services} <= compose_modules
+    for s in plan.services:
+        mapf_vars = {k for k in s.env if k.startswith(ENV_PREFIX)}
+        assert all(field_of(SETTINGS[s.service], v) for v in mapf_vars), (s.id, mapf_vars)
+        with monkeypatch.context() as m:
+            for k in list(os.environ):
+                if k.startswith(ENV_PREFIX):
+                    m.delenv(k)
+            for k in mapf_vars:
+                m.setenv(k, s.env[k])
+            settings = load_settings(SETTINGS[s.service])
+        assert settings.service_id == s.id and settings.preset == plan.cfg.name
