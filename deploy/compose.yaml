@@ -53,6 +53,10 @@ services:
     # The image's entrypoint runs zenohd with these arguments. REST (for the healthcheck and
     # `curl localhost:8000/@/local/router`) is off unless --rest-http-port is given.
     command: ["-c", "/etc/zenoh/router.json5", "--rest-http-port", "8000"]
+    environment:
+      # 8 rx threads, not 2: closing a session on a dead link blocks one ~10 s, and a host
+      # whose link is cut takes several sessions with it (mapf/wire/session.py ROUTER_RUNTIME).
+      ZENOH_RUNTIME: "(rx: (worker_threads: 8))"
     volumes:
       - ./zenoh/router.json5:/etc/zenoh/router.json5:ro
     ports:

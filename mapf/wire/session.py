@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import queue
 import socket
 import threading
@@ -76,6 +77,9 @@ def free_tcp_endpoint(host: str = "127.0.0.1") -> str:
         return f"tcp/{host}:{s.getsockname()[1]}"
 
 
+ROUTER_RUNTIME = "(rx: (worker_threads: 8))"
+
+
 class Router:
     """A router-mode Python session: a real router, no binary needed.
 
@@ -86,6 +90,11 @@ class Router:
     def __init__(
         self, endpoint: str | list[str] | None = None, config_file: str | None = None
     ) -> None:
+        # zenoh reads incoming traffic on 2 threads by default, and closing a session whose
+        # link died (no FIN) blocks one ~10 s: two workers behind one cut link froze the whole
+        # router, which then expired every session (measured, tests/system/test_multihost.py).
+        # Read by zenoh when the process opens its first session.
+        os.environ.setdefault("ZENOH_RUNTIME", ROUTER_RUNTIME)
         fixed = [endpoint] if isinstance(endpoint, str) else endpoint
         tries = 1 if fixed is not None or config_file else 5  # a free port may be taken meanwhile
         last: Exception | None = None
