@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import shutil
 import tempfile
 import uuid
 from collections.abc import Callable, Iterator
@@ -14,7 +13,7 @@ import zenoh
 from mapf.wire.keys import Keys
 from mapf.wire.session import Router, open_session
 from mapf.wire.settings import ZenohSettings
-from tests.integration.services_helpers import Monitor, Services
+from tests.integration.services_helpers import Monitor, Services, run_services
 
 
 @pytest.fixture(scope="session")
@@ -58,16 +57,7 @@ def services(
     kept and the log tails printed (pytest shows them with the failure).
     """
     svc = Services(router_endpoint, keys, Path(tempfile.mkdtemp(prefix="svc_", dir="/tmp")))
-    failed_before = request.session.testsfailed
-    try:
-        yield svc
-    finally:
-        svc.close()
-        if request.session.testsfailed == failed_before:
-            shutil.rmtree(svc.tmp, ignore_errors=True)
-        else:
-            for p in svc.procs:
-                print(f"---- {p.id} (rc {p.popen.returncode}) {p.log}\n{p.output()[-3000:]}")
+    yield from run_services(svc, request)
 
 
 @pytest.fixture

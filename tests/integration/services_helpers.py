@@ -3,15 +3,17 @@
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
 
+import pytest
 import zenoh
 
 from mapf.wire.codec import decode
@@ -97,6 +99,23 @@ class Services:
             if p.popen.poll() is None:
                 p.popen.kill()
                 p.popen.wait(5)
+
+
+S = TypeVar("S", bound=Services)
+
+
+def run_services(svc: S, request: pytest.FixtureRequest) -> Iterator[S]:
+    """Fixture body: yield `svc`, then kill what is left; keep logs (and print tails) on failure."""
+    failed_before = request.session.testsfailed
+    try:
+        yield svc
+    finally:
+        svc.close()
+        if request.session.testsfailed == failed_before:
+            shutil.rmtree(svc.tmp, ignore_errors=True)
+        else:
+            for p in svc.procs:
+                print(f"---- {p.id} (rc {p.popen.returncode}) {p.log}\n{p.output()[-3000:]}")
 
 
 class Monitor:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -22,7 +21,14 @@ from mapf.wire.keys import AGENT_WORKER, ENV_WORKER, REPLAY, TARGET_AVERAGER, Ke
 from mapf.wire.messages import TargetMsg
 from mapf.wire.session import BoundedSubscriber, open_session
 from mapf.wire.settings import ZenohSettings
-from tests.integration.services_helpers import ROOT, Monitor, Proc, Services, wait_until
+from tests.integration.services_helpers import (
+    ROOT,
+    Monitor,
+    Proc,
+    Services,
+    run_services,
+    wait_until,
+)
 from tests.system.netns import Host, NetLab, NetnsUnavailable
 
 pytestmark = pytest.mark.slow
@@ -151,16 +157,7 @@ def system(lab: NetLab, request: pytest.FixtureRequest) -> Iterator[NsServices]:
         f"tcp/{lab.hub.addr}:{PORT}", keys, Path(tempfile.mkdtemp(prefix="netns_", dir="/tmp"))
     )
     svc.base_env = {"MAPF_PRESET_OVERRIDES": json.dumps({"target_every": TAU})}
-    failed_before = request.session.testsfailed
-    try:
-        yield svc
-    finally:
-        svc.close()
-        if request.session.testsfailed == failed_before:
-            shutil.rmtree(svc.tmp, ignore_errors=True)
-        else:
-            for p in svc.procs:
-                print(f"---- {p.id} (rc {p.popen.returncode}) {p.log}\n{p.output()[-3000:]}")
+    yield from run_services(svc, request)
 
 
 def contributors(t: TargetMsg) -> set[str]:
