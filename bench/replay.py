@@ -48,6 +48,8 @@ def in_process(batch: PackedBatch, shape: tuple[int, ...], messages: int, n_samp
                samples: int, capacity: int) -> dict[str, float]:
     """The baseline: the same table, inserts and samples called directly (no wire, no codec)."""
     table = ReplayTable(capacity, shape, N_FEATURES)
+    for _ in range(messages):  # warm-up: the ring's pages are touched once, as in steady state
+        table.insert_packed(batch)
     t0 = time.perf_counter()
     for _ in range(messages):
         table.insert_packed(batch)
@@ -119,22 +121,26 @@ def _measure(session: Any, keys: Keys, team: str, proc: ReplayProcess, batch: Pa
     while (got := info(session, info_key)) is None:
         if proc.popen.poll() is not None or time.monotonic() > deadline:
             raise RuntimeError(f"replay service did not come up:\n{proc.failure()}")
-    start_inserts = got.inserts
     key, pubs, stamper = keys.replay_insert(team), Publishers(session), Stamper("bench")
     arrays = PackedArrays.of(batch)
     n = len(batch)
-    t0 = time.perf_counter()
-    for i in range(messages):  # encoded one by one, as an agent worker does each env step
-        pubs.publish(key, TransitionsMsg(**stamper.stamp(key), team=team, env="bench",
-                                         episode=0, step=i, global_step=i,
-                                         spatial_shape=shape, batch=arrays))
-    target = start_inserts + messages * n
-    while (got := info(session, info_key)) is not None and got.inserts < target:
-        if time.perf_counter() - t0 > 120:
-            break
-        time.sleep(0.002)
-    t1 = time.perf_counter()
-    inserted = (got.inserts if got is not None else 0) - start_inserts
+
+    def insert_all(start_inserts: int) -> tuple[float, int]:
+        t0 = time.perf_counter()
+        for i in range(messages):  # encoded one by one, as an agent worker does each env step
+            pubs.publish(key, TransitionsMsg(**stamper.stamp(key), team=team, env="bench",
+                                             episode=0, step=i, global_step=i,
+                                             spatial_shape=shape, batch=arrays))
+        target = start_inserts + messages * n
+        now: ReplayInfo | None = None
+        while (now := info(session, info_key)) is not None and now.inserts < target:
+            if time.perf_counter() - t0 > 120:
+                break
+            time.sleep(0.002)
+        return time.perf_counter() - t0, (now.inserts if now is not None else 0) - start_inserts
+
+    _, warm = insert_all(got.inserts)  # warm-up: the service's ring is touched once
+    seconds, inserted = insert_all(got.inserts + warm)
     pubs.close()
 
     selector = f"{keys.replay_sample(team)}?n={n_sample}"
@@ -154,8 +160,8 @@ def _measure(session: Any, keys: Keys, team: str, proc: ReplayProcess, batch: Pa
                 sent += 1
         time.sleep(0.0002)
     t3 = time.perf_counter()
-    return {"insert_per_s": inserted / (t1 - t0), "sample_per_s": received / (t3 - t2),
-            "inserted": inserted, "lost": messages * n - inserted}
+    return {"insert_per_s": inserted / seconds, "sample_per_s": received / (t3 - t2),
+            "inserted": inserted, "lost": 2 * messages * n - inserted - warm}
 
 
 def run(batch: int, messages: int, n_sample: int, samples: int, in_flight: int,

@@ -63,3 +63,5 @@ class TorchSettings(PresetSettings):
         import torch
 
         torch.set_num_threads(self.torch_threads)
+        # Denormal Adam moments cost ~8x per step on CPU (mapf/commands/train_cmd.py).
+        torch.set_flush_denormal(True)

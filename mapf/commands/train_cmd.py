@@ -69,6 +69,10 @@ def run(args: argparse.Namespace) -> int:
         if args.threads < 1:
             raise ValueError(f"--threads must be at least 1, got {args.threads}")
         torch.set_num_threads(args.threads)
+    # Adam's second moments of weights that rarely see a gradient (input cells that are
+    # almost always empty) decay into denormal floats, which the CPU handles ~8x slower:
+    # measured 5.8 ms vs 0.74 ms per fused Adam step of the small team. Flush them to zero.
+    torch.set_flush_denormal(True)
     if args.resume:
         cfg = load_settings(args.resume)
         out = Path(args.resume)
