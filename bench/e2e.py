@@ -71,7 +71,7 @@ def update_fraction(counters: Path) -> float:
 
 
 def run(preset: str, minutes: float, repeats: int, local_threads: int,
-        agent_workers: int) -> dict[str, Any]:
+        agent_workers: int, agent_threads: int) -> dict[str, Any]:
     """Alternating runs of each (in-process first), medians, and the ratio up / local."""
     local: list[dict[str, float]] = []
     dist: list[dict[str, float]] = []
@@ -79,15 +79,17 @@ def run(preset: str, minutes: float, repeats: int, local_threads: int,
         for r in range(repeats):
             local.append(one_run("local", preset, minutes, ["--threads", str(local_threads)],
                                  Path(tmp) / f"local-{r}"))
-            dist.append(one_run("up", preset, minutes, ["--agent-workers", str(agent_workers)],
-                                Path(tmp) / f"up-{r}"))
+            dist.append(one_run("up", preset, minutes,
+                                ["--agent-workers", str(agent_workers),
+                                 "--agent-threads", str(agent_threads)], Path(tmp) / f"up-{r}"))
             print(f"round {r + 1}/{repeats}: local {local[-1]}, up {dist[-1]}",
                   file=sys.stderr, flush=True)
     lmed = statistics.median(x["env_steps_per_s"] for x in local)
     dmed = statistics.median(x["env_steps_per_s"] for x in dist)
     return {
         "bench": "e2e", "preset": preset, "minutes": minutes, "repeats": repeats,
-        "agent_workers": agent_workers, "local_threads": local_threads,
+        "agent_workers": agent_workers, "agent_threads": agent_threads,
+        "local_threads": local_threads,
         "env_steps_per_s": round(dmed, 2), "baseline_env_steps_per_s": round(lmed, 2),
         "update_fraction": round(statistics.median(x["update_fraction"] for x in dist), 3),
         "ratio": round(dmed / lmed, 3),

@@ -40,6 +40,7 @@ def add_parser(sub: Any) -> None:
     e.add_argument("--minutes", type=float, default=2.0, help="length of each run")
     e.add_argument("--repeats", type=int, default=1)
     e.add_argument("--agent-workers", type=int, default=2)
+    e.add_argument("--agent-threads", type=int, default=1, help="torch threads per agent worker")
     e.add_argument("--local-threads", type=int, default=2,
                    help="torch threads of the in-process baseline (both cores)")
     e.set_defaults(func=run_e2e)
@@ -84,8 +85,8 @@ def run_e2e(args: argparse.Namespace) -> int:
     from bench.e2e import run
     from mapf.learn.presets import get_preset
 
-    _positive(args, "minutes", "repeats", "agent_workers", "local_threads")
+    _positive(args, "minutes", "repeats", "agent_workers", "agent_threads", "local_threads")
     get_preset(args.preset)
     print(json.dumps(run(args.preset, args.minutes, args.repeats, args.local_threads,
-                         args.agent_workers)))
+                         args.agent_workers, args.agent_threads)))
     return 0

@@ -40,6 +40,8 @@ def add_parser(sub: Any) -> None:
     p = sub.add_parser("up", help="distributed training on this machine: router + services")
     p.add_argument("--preset", default="small", help="tiny | small | paper (default small)")
     p.add_argument("--agent-workers", type=int, default=2, help="agent worker processes")
+    p.add_argument("--agent-threads", type=int, default=1,
+                   help="torch threads per agent worker (default 1: processes share the cores)")
     p.add_argument("--env-workers", type=int, default=1, help="env worker processes")
     p.add_argument("--minutes", type=float, default=None, help="wall-clock training budget")
     p.add_argument("--out", type=Path, default=None,
@@ -91,6 +93,8 @@ def split_slots(total: int, workers: int) -> list[int]:
 
 def make_plan(args: argparse.Namespace) -> Plan:
     check_device(args.device)
+    if args.agent_threads < 1:
+        raise ValueError(f"--agent-threads must be at least 1, got {args.agent_threads}")
     if args.env_workers < 1:
         raise ValueError(f"--env-workers must be at least 1, got {args.env_workers}")
     if args.minutes is not None and args.minutes <= 0:
@@ -121,7 +125,8 @@ def make_plan(args: argparse.Namespace) -> Plan:
         spec(TARGET_AVERAGER, "target_averager"),
     ]
     for i, n in enumerate(split_slots(cfg.slots, args.agent_workers)):
-        services.append(spec(AGENT_WORKER, f"agent_worker-{i}", slots=str(n), device=args.device))
+        services.append(spec(AGENT_WORKER, f"agent_worker-{i}", slots=str(n), device=args.device,
+                             torch_threads=str(args.agent_threads)))
     per_env = math.ceil(cfg.episodes / args.env_workers)  # the supervisor also stops at the total
     for i in range(args.env_workers):
         services.append(spec(ENV_WORKER, f"env_worker-{i}", env_id=f"env-{i}",

@@ -191,7 +191,8 @@ def test_plan_splits_slots_and_passes_settings_as_mapf_variables(tmp_path: Path)
     from mapf.commands.up_cmd import make_plan
 
     args = build_parser().parse_args([
-        "up", "--preset", "tiny", "--agent-workers", "3", "--env-workers", "2", "--out",
+        "up", "--preset", "tiny", "--agent-workers", "3", "--agent-threads", "2",
+        "--env-workers", "2", "--out",
         str(tmp_path / "my run"), "--listen", "tcp/0.0.0.0:7500", "--set", "lr=0.002",
     ])
     plan = make_plan(args)
@@ -200,6 +201,7 @@ def test_plan_splits_slots_and_passes_settings_as_mapf_variables(tmp_path: Path)
     assert set(by_id) == {"replay", "target_averager", "agent_worker-0", "agent_worker-1",
                           "agent_worker-2", "env_worker-0", "env_worker-1"}
     assert [by_id[f"agent_worker-{i}"].env["MAPF_SLOTS"] for i in range(3)] == ["3", "3", "2"]
+    assert {by_id[f"agent_worker-{i}"].env["MAPF_TORCH_THREADS"] for i in range(3)} == {"2"}
     assert by_id["env_worker-1"].env["MAPF_MAX_EPISODES"] == "60"  # 120 episodes over 2 envs
     for s in plan.services:
         assert s.env["MAPF_SERVICE_ID"] == s.id and s.env["MAPF_RUN"] == "my-run"
@@ -211,6 +213,7 @@ def test_plan_splits_slots_and_passes_settings_as_mapf_variables(tmp_path: Path)
     (["--agent-workers", "9"], "only 8 slots"),
     (["--agent-workers", "0"], "at least 1"),
     (["--env-workers", "0"], "at least 1"),
+    (["--agent-threads", "0"], "at least 1"),
     (["--listen", "localhost"], "expected an endpoint"),
     (["--listen", "tcp/127.0.0.1:0"], "give a port"),
     (["--minutes", "0"], "must be positive"),
