@@ -67,8 +67,9 @@ PRESETS: dict[str, TrainConfig] = {
         min_replay=200, target_every=200, eps_decay_episodes=60, episodes=120,
         checkpoint_every=50, eval_episodes=20,
     ),
-    # Chosen by measurement on 2 CPU cores (README "Presets"): 8 slots train twice as many env
-    # steps per minute as 16 at equal or better completion.
+    # Chosen by measurement on 2 CPU cores (README "Presets", "Assumptions"): 8 slots train
+    # twice as many env steps per minute as 16 at equal or better completion; k=5 reached
+    # 0.868-0.879 held-out completion in 15 minutes where k=4 reached 0.834.
     "small": TrainConfig(
         name="small", k=5, size_min=16, size_max=28, goals_min=4, goals_max=32, max_steps=100,
         eval_size=24, slots=8, hidden=(128, 128), lr=5e-4, gamma=0.95, batch_size=32,
