@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import pickle
 import shutil
 from pathlib import Path
@@ -25,10 +26,15 @@ def world_config(cfg: TrainConfig, max_steps: int | None = None) -> WorldConfig:
     return WorldConfig(k=cfg.k, n_teams=1, max_steps=max_steps or cfg.max_steps)
 
 
+def spatial_shape(cfg: TrainConfig) -> tuple[int, int, int, int]:
+    """One observation's view: (frames t−1 and t, channels of one team, 2k+1, 2k+1)."""
+    side = 2 * cfg.k + 1
+    return (2, n_channels(1), side, side)
+
+
 def net_spec(cfg: TrainConfig) -> NetSpec:
     """Input size follows the view: both frames' channels plus the feature vector."""
-    side = 2 * cfg.k + 1
-    return NetSpec(2 * n_channels(1) * side * side + N_FEATURES, N_ACTIONS, tuple(cfg.hidden))
+    return NetSpec(math.prod(spatial_shape(cfg)) + N_FEATURES, N_ACTIONS, tuple(cfg.hidden))
 
 
 def sample_training_goals(cfg: TrainConfig, rng: np.random.Generator) -> np.ndarray:
@@ -47,9 +53,8 @@ class LocalRunner:
         self.world = GridWorld(world_config(cfg), seed=cfg.seed)
         self.spec = net_spec(cfg)
         self.team = SlotTeam(cfg, self.spec, cfg.slots, device=device)
-        side = 2 * cfg.k + 1
         self.replay = ReplayTable(
-            cfg.replay_capacity, (2, n_channels(1), side, side), N_FEATURES, seed=cfg.seed
+            cfg.replay_capacity, spatial_shape(cfg), N_FEATURES, seed=cfg.seed
         )
         self.episode = 0
         self.env_steps = 0

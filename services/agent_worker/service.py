@@ -8,7 +8,7 @@ import zlib
 import numpy as np
 import torch
 
-from mapf.learn.runner import net_spec, world_config
+from mapf.learn.runner import net_spec, spatial_shape
 from mapf.learn.team import SlotTeam
 from mapf.wire.arrays import crc32
 from mapf.wire.messages import (
@@ -21,7 +21,6 @@ from mapf.wire.messages import (
     WireSpec,
 )
 from mapf.wire.session import query
-from mapf.world.grid import n_channels
 from services.agent_worker.acting import EnvState, act, complete
 from services.agent_worker.settings import AgentSettings
 from services.agent_worker.training import Trainer
@@ -35,6 +34,7 @@ class AgentWorker:
         self.s, self.shell = s, shell
         self.cfg = s.train_config()
         spec = net_spec(self.cfg)
+        self.spatial_shape = spatial_shape(self.cfg)
         self.spec = WireSpec.of(spec)
         self.team = SlotTeam(self.cfg, spec, s.slots or self.cfg.slots, device=s.device)
         seed = s.seed if s.seed is not None else self.cfg.seed + zlib.crc32(shell.id.encode())
@@ -114,7 +114,7 @@ class AgentWorker:
             return self.shell.reject(key, "wrong_env", f"env {msg.env!r} run {msg.run!r}")
         if msg.slots.size and int(msg.slots.max()) >= self.team.n_slots:
             return self.shell.reject(key, "bad_slot", f"slot {int(msg.slots.max())}")
-        if tuple(msg.spatial_shape) != self._spatial_shape():
+        if tuple(msg.spatial_shape) != self.spatial_shape:
             return self.shell.reject(key, "wrong_shape", f"spatial {list(msg.spatial_shape)}")
         state = self.envs.setdefault(msg.env, EnvState())
         batch, discarded = complete(state, msg)
@@ -130,10 +130,6 @@ class AgentWorker:
         self.trainer.earn()
         self.publish_weights(msg.global_step)
         return None
-
-    def _spatial_shape(self) -> tuple[int, ...]:
-        side = 2 * world_config(self.cfg).k + 1
-        return (2, n_channels(1), side, side)
 
     def push(self, msg: ObsMsg, batch: PackedArrays) -> None:
         out = TransitionsMsg(

@@ -7,10 +7,10 @@ import time
 import zenoh
 
 from mapf.learn.replay import ReplayTable
-from mapf.learn.runner import world_config
+from mapf.learn.runner import spatial_shape
 from mapf.wire.codec import encode
 from mapf.wire.messages import PackedArrays, ReplayInfo, SampleReply, TransitionsMsg
-from mapf.world.grid import N_FEATURES, n_channels
+from mapf.world.grid import N_FEATURES
 from services.common import Shell
 from services.replay import checkpoint
 from services.replay.settings import ReplaySettings
@@ -43,8 +43,7 @@ class ReplayService:
         })
 
     def _open_table(self) -> ReplayTable:
-        side = 2 * world_config(self.cfg).k + 1
-        shape = (2, n_channels(1), side, side)
+        shape = spatial_shape(self.cfg)
         if self.s.checkpoint_dir is not None:
             got = checkpoint.restore(self.s.checkpoint_dir, self.s.limiter())
             if got is not None:
