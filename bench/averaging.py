@@ -2,19 +2,16 @@
 
 from __future__ import annotations
 
-import os
 import statistics
-import subprocess
-import sys
-import tempfile
 import time
 import uuid
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
+from bench.services import ServiceProcess
+from mapf.commands.up_cmd import split_slots
 from mapf.learn.ensemble import SlotEnsemble
 from mapf.learn.presets import get_preset
 from mapf.learn.runner import net_spec
@@ -27,12 +24,7 @@ from mapf.wire.seq import Stamper
 from mapf.wire.session import BoundedSubscriber, Publishers, Router, open_session, query
 from mapf.wire.settings import ZenohSettings
 
-ROOT = Path(__file__).resolve().parents[1]
 TEAM = "0"
-
-
-def split(total: int, workers: int) -> list[int]:
-    return [total // workers + (i < total % workers) for i in range(workers)]
 
 
 def in_process_ms(ensemble: SlotEnsemble, repeats: int) -> float:
@@ -45,25 +37,12 @@ def in_process_ms(ensemble: SlotEnsemble, repeats: int) -> float:
     return statistics.median(times)
 
 
-def start_averager(endpoint: str, run: str, preset: str) -> subprocess.Popen[bytes]:
-    env = {k: v for k, v in os.environ.items() if not k.startswith("MAPF_")}
-    env.update({
-        "MAPF_RUN": run, "MAPF_PRESET": preset, "MAPF_ZENOH__CONNECT": endpoint,
-        "MAPF_SERVICE_ID": "bench-averager", "MAPF_LOG_LEVEL": "WARNING",
-        # No round may close by deadline here: every round must wait for all 8 workers.
-        "MAPF_ROUND_DEADLINE_S": "30", "OMP_NUM_THREADS": "1",
-    })
-    log = tempfile.TemporaryFile()  # noqa: SIM115 - lives as long as the process
-    return subprocess.Popen([sys.executable, "-m", "services.target_averager"], cwd=ROOT,
-                            env=env, stdout=log, stderr=subprocess.STDOUT)
-
-
 def over_zenoh(preset: str, workers: int, slots: int, rounds: int) -> dict[str, Any]:
     """Median ms from the first worker's put of round r to θ⁻ version r arriving back."""
     cfg = get_preset(preset)
     spec = net_spec(cfg)
     wire_spec = WireSpec.of(spec)
-    counts = split(slots, workers)
+    counts = split_slots(slots, workers)
     # Each simulated worker's Σθ over its slots, computed once from a real ensemble shard.
     shard = SlotEnsemble(spec, counts[0], seed=cfg.seed)
     t0 = time.perf_counter()
@@ -71,7 +50,9 @@ def over_zenoh(preset: str, workers: int, slots: int, rounds: int) -> dict[str, 
     partial_sum_ms = (time.perf_counter() - t0) * 1e3
     keys = Keys(f"bench-{uuid.uuid4().hex[:6]}")
     with Router() as router:
-        proc = start_averager(router.endpoint, keys.run, preset)
+        # No round may close by deadline here: every round must wait for all the workers.
+        proc = ServiceProcess("target_averager", router.endpoint, keys.run,
+                              {"MAPF_PRESET": preset, "MAPF_ROUND_DEADLINE_S": "30"})
         conf = ZenohSettings(mode="client", connect=[router.endpoint])
         sessions = [open_session(conf, timeout_s=10) for _ in range(workers + 1)]
         try:
@@ -102,18 +83,18 @@ def over_zenoh(preset: str, workers: int, slots: int, rounds: int) -> dict[str, 
         finally:
             for s in sessions:
                 s.close()
-            proc.terminate()
-            proc.wait(10)
+            proc.close()
     return {"round_ms": statistics.median(times), "round_ms_max": max(times),
             "partial_sum_ms": partial_sum_ms, "params": spec.n_params,
             "weights_bytes": int(theta.nbytes)}
 
 
-def _wait_for_averager(session: Any, keys: Keys, proc: subprocess.Popen[bytes]) -> None:
+def _wait_for_averager(session: Any, keys: Keys, proc: ServiceProcess) -> None:
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline:
-        if proc.poll() is not None:
-            raise RuntimeError(f"the averager exited with code {proc.returncode}")
+        if proc.popen.poll() is not None:
+            raise RuntimeError(f"the averager exited with code {proc.popen.returncode}:\n"
+                               f"{proc.failure()}")
         if any(r.kind == "reply" for r in query(session, keys.target(TEAM), timeout_s=1.0)):
             time.sleep(1.0)  # let it see every worker's liveliness token
             return

@@ -2,21 +2,18 @@
 
 from __future__ import annotations
 
-import os
 import statistics
-import subprocess
 import sys
-import tempfile
 import time
 import uuid
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from bench.services import ServiceProcess
 from mapf.learn.presets import get_preset
 from mapf.learn.replay import PackedBatch, ReplayTable
-from mapf.learn.runner import world_config
+from mapf.learn.runner import spatial_shape
 from mapf.wire.codec import decode
 from mapf.wire.inflight import InFlightQuery
 from mapf.wire.keys import Keys
@@ -24,9 +21,7 @@ from mapf.wire.messages import PackedArrays, ReplayInfo, SampleReply, Transition
 from mapf.wire.seq import Stamper
 from mapf.wire.session import Publishers, Router, open_session, query
 from mapf.wire.settings import ZenohSettings
-from mapf.world.grid import N_FEATURES, n_channels
-
-ROOT = Path(__file__).resolve().parents[1]
+from mapf.world.grid import N_FEATURES
 
 
 def random_batch(rng: np.random.Generator, n: int, shape: tuple[int, ...]) -> PackedBatch:
@@ -61,34 +56,6 @@ def in_process(batch: PackedBatch, shape: tuple[int, ...], messages: int, n_samp
             "sample_per_s": samples * n_sample / (t2 - t1)}
 
 
-class ReplayProcess:
-    """`python -m services.replay` against `endpoint`, killed on exit."""
-
-    def __init__(self, endpoint: str, run: str, capacity: int, max_sample: int) -> None:
-        env = {k: v for k, v in os.environ.items() if not k.startswith("MAPF_")}
-        env.update({
-            "MAPF_RUN": run, "MAPF_PRESET": "small", "MAPF_ZENOH__CONNECT": endpoint,
-            "MAPF_SERVICE_ID": "bench-replay", "MAPF_CAPACITY": str(capacity),
-            "MAPF_MIN_SIZE": "1", "MAPF_MAX_SAMPLE": str(max_sample),
-            "MAPF_INSERT_QUEUE": "65536", "MAPF_LOG_LEVEL": "WARNING", "OMP_NUM_THREADS": "1",
-        })
-        self.log = tempfile.TemporaryFile()  # noqa: SIM115 - closed in close()
-        self.popen = subprocess.Popen([sys.executable, "-m", "services.replay"], cwd=ROOT,
-                                      env=env, stdout=self.log, stderr=subprocess.STDOUT)
-
-    def close(self) -> None:
-        self.popen.terminate()
-        try:
-            self.popen.wait(10)
-        except subprocess.TimeoutExpired:
-            self.popen.kill()
-        self.log.close()
-
-    def failure(self) -> str:
-        self.log.seek(0)
-        return self.log.read().decode(errors="replace")[-2000:]
-
-
 def info(session: Any, key: str) -> ReplayInfo | None:
     for r in query(session, key, timeout_s=2.0):
         if r.kind == "reply":
@@ -102,7 +69,10 @@ def over_zenoh(batch: PackedBatch, shape: tuple[int, ...], messages: int, n_samp
     keys = Keys(f"bench-{uuid.uuid4().hex[:6]}")
     team = "0"
     with Router() as router:
-        proc = ReplayProcess(router.endpoint, keys.run, capacity, n_sample)
+        proc = ServiceProcess("replay", router.endpoint, keys.run, {
+            "MAPF_PRESET": "small", "MAPF_CAPACITY": str(capacity), "MAPF_MIN_SIZE": "1",
+            "MAPF_MAX_SAMPLE": str(n_sample), "MAPF_INSERT_QUEUE": "65536",
+        })
         session = open_session(ZenohSettings(mode="client", connect=[router.endpoint]),
                                timeout_s=10)
         try:
@@ -113,7 +83,7 @@ def over_zenoh(batch: PackedBatch, shape: tuple[int, ...], messages: int, n_samp
             proc.close()
 
 
-def _measure(session: Any, keys: Keys, team: str, proc: ReplayProcess, batch: PackedBatch,
+def _measure(session: Any, keys: Keys, team: str, proc: ServiceProcess, batch: PackedBatch,
              shape: tuple[int, ...], messages: int, n_sample: int, samples: int,
              in_flight: int) -> dict[str, float]:
     info_key = keys.replay_info(team)
@@ -168,8 +138,7 @@ def run(batch: int, messages: int, n_sample: int, samples: int, in_flight: int,
         repeats: int, seed: int = 0) -> dict[str, Any]:
     """Median rates of `repeats` rounds of each, and their ratios (zenoh / in-process)."""
     cfg = get_preset("small")
-    side = 2 * world_config(cfg).k + 1
-    shape = (2, n_channels(1), side, side)
+    shape = spatial_shape(cfg)
     packed = random_batch(np.random.default_rng(seed), batch, shape)
     capacity = max(messages * batch, n_sample)
     base, wire = [], []
