@@ -70,11 +70,16 @@ def open_session(
             delay = min(delay * 2, max_s)
 
 
-def free_tcp_endpoint(host: str = "127.0.0.1") -> str:
-    """tcp/<host>:<port> on a port that was free a moment ago (bind to 0, then release)."""
+def free_port(host: str = "127.0.0.1") -> int:
+    """A TCP port that was free a moment ago (bind to 0, then release)."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind((host, 0))
-        return f"tcp/{host}:{s.getsockname()[1]}"
+        return int(s.getsockname()[1])
+
+
+def free_tcp_endpoint(host: str = "127.0.0.1") -> str:
+    """tcp/<host>:<port> on a port that was free a moment ago."""
+    return f"tcp/{host}:{free_port(host)}"
 
 
 ROUTER_RUNTIME = "(rx: (worker_threads: 8))"

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -27,6 +26,7 @@ from mapf.wire.session import (
     Publishers,
     QueryQueue,
     Router,
+    free_port,
     open_session,
     query,
     wait_matching,
@@ -36,12 +36,6 @@ from tests.integration.services_helpers import ROOT, Monitor, Services, wait_unt
 DEPLOY = ROOT / "deploy" / "zenoh"
 PREFIX = "/etc/zenoh/mapf/"  # where the shipped configs expect certificates and users.txt
 ROLES = ("replay", "averager", "env", "agent", "recorder", "monitor", "operator")
-
-
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _gen_certs(into: Path, *clients: str) -> Path:
@@ -90,7 +84,7 @@ def secure() -> Iterator[SecureRouter]:
     shutil.copy(DEPLOY / "users.txt.example", tmp / "users.txt")
     for src in [DEPLOY / "router.secure.json5", *(DEPLOY / f"client.{r}.json5" for r in ROLES)]:
         (tmp / src.name).write_text(src.read_text().replace(PREFIX, f"{tmp}/"))
-    endpoint = f"tls/127.0.0.1:{_free_port()}"
+    endpoint = f"tls/127.0.0.1:{free_port()}"
     with (tmp / "router.log").open("wb") as log:
         proc = subprocess.Popen(
             [sys.executable, "-m", "mapf.cli", "router", "--config",
@@ -173,7 +167,7 @@ def test_mutual_tls_wants_a_client_certificate_from_the_ca(secure: SecureRouter)
     assert "enable_mtls: false," in text
     mtls = secure.dir / "router.mtls.json5"
     mtls.write_text(text.replace("enable_mtls: false,", "enable_mtls: true,"))
-    endpoint = f"tls/127.0.0.1:{_free_port()}"
+    endpoint = f"tls/127.0.0.1:{free_port()}"
     with Router(endpoint, config_file=str(mtls)):
 
         def conf(role: str, cert: str | None) -> zenoh.Config:
