@@ -73,10 +73,17 @@ class Services:
 
     def start(self, service: str, service_id: str | None = None, **extra: Any) -> Proc:
         sid = service_id or f"{service}-{len(self.procs)}"
+        return self.spawn(["-m", f"services.{service}"], service, sid, extra)
+
+    def spawn(
+        self, args: list[str], service: str, sid: str, extra: dict[str, Any],
+        prefix: tuple[str, ...] = (),
+    ) -> Proc:
+        """`[*prefix] python ARGS` with the run's MAPF_* environment, output in <sid>.log."""
         log = self.tmp / f"{sid}.log"
         with log.open("ab") as fh:
             popen = subprocess.Popen(
-                [sys.executable, "-m", f"services.{service}"], cwd=ROOT,
+                [*prefix, sys.executable, *args], cwd=ROOT,
                 env=self.env(sid, **extra), stdout=fh, stderr=subprocess.STDOUT,
             )
         proc = Proc(service, sid, popen, log)

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 import tempfile
 import time
 import uuid
@@ -22,7 +20,6 @@ from mapf.wire.messages import TargetMsg
 from mapf.wire.session import BoundedSubscriber, open_session
 from mapf.wire.settings import ZenohSettings
 from tests.integration.services_helpers import (
-    ROOT,
     Monitor,
     Proc,
     Services,
@@ -109,24 +106,12 @@ class NsServices(Services):
     """Services started inside a host's namespace (`ip netns exec`), against the hub router."""
 
     def start_in(self, host: Host, service: str, service_id: str, **extra: Any) -> Proc:
-        return self._spawn(host, ["-m", f"services.{service}"], service, service_id, extra)
+        return self.spawn(["-m", f"services.{service}"], service, service_id, extra,
+                          prefix=tuple(host.exec_prefix()))
 
     def router(self, host: Host) -> Proc:
-        return self._spawn(host, ["-m", "mapf.cli", "router", "--listen", self.endpoint],
-                           "router", "router", {})
-
-    def _spawn(
-        self, host: Host, args: list[str], service: str, sid: str, extra: dict[str, Any]
-    ) -> Proc:
-        log = self.tmp / f"{sid}.log"
-        with log.open("ab") as fh:
-            popen = subprocess.Popen(
-                [*host.exec_prefix(), sys.executable, *args], cwd=ROOT,
-                env=self.env(sid, **extra), stdout=fh, stderr=subprocess.STDOUT,
-            )
-        proc = Proc(service, sid, popen, log)
-        self.procs.append(proc)
-        return proc
+        return self.spawn(["-m", "mapf.cli", "router", "--listen", self.endpoint],
+                          "router", "router", {}, prefix=tuple(host.exec_prefix()))
 
 
 @pytest.fixture
