@@ -21,8 +21,8 @@ def run(settings: RecorderSettings, shell: Shell) -> int:
     })
     monitor = Monitor(shell.session, shell.keys, settings.team, run_dir, cfg)
     shell.on_close(monitor)
-    shell.counters.zero("episodes_logged")
-    shell.add_gauges(lambda: {"target_version": monitor.target_version})
+    shell.add_gauges(lambda: {"episodes_logged": monitor.episodes,
+                              "target_version": monitor.target_version})
     shell.ready()
     monitor.fetch_target()  # θ⁻ at once: target.pt exists as soon as the averager is up
     next_fetch = time.monotonic() + settings.target_every_s
@@ -32,7 +32,6 @@ def run(settings: RecorderSettings, shell: Shell) -> int:
             shell.poll_ctl()
             monitor.alive_ids()  # starts the rate clock once an env worker is up
             for rec in monitor.poll():
-                shell.counters.inc("episodes_logged")
                 if rec["episode"] % LOG_EVERY == 0:
                     shell.log.info("episode %d, env step %d, completion %.3f, θ⁻ v%d",
                                    rec["episode"], rec["env_steps"], rec["completion"],
