@@ -11,22 +11,23 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from mapf.rundir import read_metrics
 from mapf.wire.session import free_tcp_endpoint
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def steady_rates(metrics: Path) -> dict[str, float]:
+def steady_rates(run_dir: Path) -> dict[str, float]:
     """env-steps/s between the first episode that trained and the last.
 
     Measured on the run's own records (env_steps, updates, wall_s), so start-up (imports,
     router, services joining) and the replay's warm-up before the first update are left out
     of both runners alike.
     """
-    recs = [json.loads(line) for line in metrics.read_text().splitlines() if line.strip()]
+    recs = read_metrics(run_dir)
     trained = [r for r in recs if r.get("updates", 0) > 0]
     if len(trained) < 2:
-        raise RuntimeError(f"{metrics}: fewer than 2 training episodes (got {len(trained)})")
+        raise RuntimeError(f"{run_dir}: fewer than 2 training episodes (got {len(trained)})")
     a, b = trained[0], trained[-1]
     steps, wall = b["env_steps"] - a["env_steps"], b["wall_s"] - a["wall_s"]
     return {"env_steps_per_s": steps / wall, "episodes": float(len(recs)),
@@ -47,7 +48,7 @@ def one_run(
     done = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
     if done.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} exited {done.returncode}:\n{done.stderr[-3000:]}")
-    rates = steady_rates(out / "metrics.jsonl")
+    rates = steady_rates(out)
     rates["update_fraction"] = update_fraction(out / "logs" / "counters.json")
     return rates
 

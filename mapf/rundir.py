@@ -53,6 +53,14 @@ def load_settings(run_dir: Path) -> TrainConfig:
     return TrainConfig.model_validate(data["config"])
 
 
+def read_metrics(run_dir: Path) -> list[dict[str, Any]]:
+    """Every record of a run's metrics.jsonl, in order (FileNotFoundError naming the run)."""
+    path = Path(run_dir) / METRICS
+    if not path.is_file():
+        raise FileNotFoundError(f"{run_dir}: no {METRICS} (not a run directory?)")
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
 class RunDir:
     """Owns the files of one run; metrics go to JSONL and TensorBoard at once."""
 

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from mapf.rundir import METRICS
+from mapf.rundir import METRICS, read_metrics
 
 
 def add_parser(sub: Any) -> None:
@@ -25,13 +25,9 @@ def add_parser(sub: Any) -> None:
 
 def curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray]:
     """(env_steps, completion) of every training episode of a run, in order."""
-    path = run_dir / METRICS
-    if not path.is_file():
-        raise FileNotFoundError(f"{run_dir}: no {METRICS} (not a run directory?)")
-    recs = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
-    recs = [r for r in recs if "completion" in r and "env_steps" in r]
+    recs = [r for r in read_metrics(run_dir) if "completion" in r and "env_steps" in r]
     if not recs:
-        raise ValueError(f"{path}: no episode records")
+        raise ValueError(f"{run_dir / METRICS}: no episode records")
     return (np.array([r["env_steps"] for r in recs], dtype=np.int64),
             np.array([r["completion"] for r in recs], dtype=np.float64))
 
