@@ -112,6 +112,11 @@ def _wait_version(sub: BoundedSubscriber, version: int, timeout_s: float) -> Tar
     raise RuntimeError(f"θ⁻ version {version} never arrived")
 
 
+def sig(ms: float) -> float:
+    """`ms` to 4 significant digits: a tiny net's baseline is ~0.01 ms, so fixed decimals lose it."""
+    return float(f"{ms:.4g}")
+
+
 def run(preset: str, workers: int, slots: int, rounds: int) -> dict[str, Any]:
     torch.set_num_threads(1)
     cfg = get_preset(preset)
@@ -119,10 +124,10 @@ def run(preset: str, workers: int, slots: int, rounds: int) -> dict[str, Any]:
     wire = over_zenoh(preset, workers, slots, rounds)
     return {
         "bench": "averaging", "preset": preset, "workers": workers, "slots": slots,
-        "rounds": rounds, "round_ms": round(wire["round_ms"], 2),
-        "round_ms_max": round(wire["round_ms_max"], 2),
-        "worker_partial_sum_ms": round(wire["partial_sum_ms"], 2),
+        "rounds": rounds, "round_ms": sig(wire["round_ms"]),
+        "round_ms_max": sig(wire["round_ms_max"]),
+        "worker_partial_sum_ms": sig(wire["partial_sum_ms"]),
         "params": wire["params"], "weights_bytes": wire["weights_bytes"],
-        "baseline_in_process_ms": round(base, 2),
+        "baseline_in_process_ms": sig(base),
         "ratio": round(wire["round_ms"] / base, 3),
     }
