@@ -113,7 +113,7 @@ def _wait_version(sub: BoundedSubscriber, version: int, timeout_s: float) -> Tar
 
 
 def sig(ms: float) -> float:
-    """`ms` to 4 significant digits: a tiny net's baseline is ~0.01 ms, so fixed decimals lose it."""
+    """`ms` to 4 significant digits: a tiny net's baseline is ~0.01 ms; 2 decimals lose it."""
     return float(f"{ms:.4g}")
 
 

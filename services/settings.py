@@ -18,6 +18,24 @@ def _brief(e: ValidationError) -> str:
     )
 
 
+def parse_cpus(text: str) -> set[int]:
+    """The CPU ids of a list like "0,2-3" that this machine has; ValueError otherwise."""
+    import os
+
+    cpus: set[int] = set()
+    try:
+        for part in text.split(","):
+            lo, _, hi = part.strip().partition("-")
+            cpus.update(range(int(lo), int(hi or lo) + 1))
+    except ValueError:
+        raise ValueError(f"not a CPU list like 0,2-3: {text!r}") from None
+    have = os.sched_getaffinity(0)
+    if not cpus or not cpus <= have:
+        missing = sorted(cpus - have) or text
+        raise ValueError(f"CPUs {missing} not available here (have {sorted(have)})")
+    return cpus
+
+
 class PresetSettings(ServiceSettings):
     """A service that needs the team's TrainConfig: MAPF_PRESET plus MAPF_PRESET_OVERRIDES.
 
@@ -57,11 +75,30 @@ class TorchSettings(PresetSettings):
     """
 
     torch_threads: int = Field(1, ge=1, le=1024)
+    # CPUs the working thread stays on, e.g. "1" or "0,2-3" (None: wherever the OS puts it).
+    # `mapf up` gives each agent worker its own core when there are enough: a training loop
+    # that keeps its core keeps its caches (README "Assumptions").
+    cpus: str | None = None
+
+    @field_validator("cpus")
+    @classmethod
+    def _cpu_list(cls, v: str | None) -> str | None:
+        if v is not None:
+            parse_cpus(v)
+        return v
 
     def apply_torch(self) -> None:
-        """Set torch's intra-op thread count for this process (call once, before any work)."""
+        """Threads, CPUs and float modes for this process (call once, before any work).
+
+        Called from the loop's thread after the session is open: the affinity then holds
+        the working thread (and threads it starts), not zenoh's network threads.
+        """
+        import os
+
         import torch
 
+        if self.cpus is not None:
+            os.sched_setaffinity(0, parse_cpus(self.cpus))
         torch.set_num_threads(self.torch_threads)
         # Denormal Adam moments cost ~8x per step on CPU (mapf/commands/train_cmd.py).
         torch.set_flush_denormal(True)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import re
 import signal
 import sys
@@ -43,6 +44,9 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--agent-threads", type=int, default=1,
                    help="torch threads per agent worker (default 1: processes share the cores)")
     p.add_argument("--env-workers", type=int, default=1, help="env worker processes")
+    p.add_argument("--pin", action=argparse.BooleanOptionalAction, default=True,
+                   help="give each agent worker its own core(s) when there are enough "
+                        "(default on)")
     p.add_argument("--minutes", type=float, default=None, help="wall-clock training budget")
     p.add_argument("--out", type=Path, default=None,
                    help="run directory (default runs/<preset>-up-<time>)")
@@ -91,6 +95,14 @@ def split_slots(total: int, workers: int) -> list[int]:
     return [total // workers + (i < total % workers) for i in range(workers)]
 
 
+def agent_cpus(workers: int, threads: int, pin: bool) -> list[str | None]:
+    """Each agent worker's MAPF_CPUS: its own `threads` cores, or None for all if too few."""
+    cpus = sorted(os.sched_getaffinity(0))
+    if not pin or workers * threads > len(cpus):
+        return [None] * workers
+    return [",".join(map(str, cpus[i * threads:(i + 1) * threads])) for i in range(workers)]
+
+
 def make_plan(args: argparse.Namespace) -> Plan:
     check_device(args.device)
     if args.agent_threads < 1:
@@ -124,9 +136,11 @@ def make_plan(args: argparse.Namespace) -> Plan:
         spec(REPLAY, "replay", checkpoint_dir=str(replay_dir)),
         spec(TARGET_AVERAGER, "target_averager"),
     ]
+    pins = agent_cpus(args.agent_workers, args.agent_threads, args.pin)
     for i, n in enumerate(split_slots(cfg.slots, args.agent_workers)):
+        pin = {} if pins[i] is None else {"cpus": str(pins[i])}
         services.append(spec(AGENT_WORKER, f"agent_worker-{i}", slots=str(n), device=args.device,
-                             torch_threads=str(args.agent_threads)))
+                             torch_threads=str(args.agent_threads), **pin))
     per_env = math.ceil(cfg.episodes / args.env_workers)  # the supervisor also stops at the total
     for i in range(args.env_workers):
         services.append(spec(ENV_WORKER, f"env_worker-{i}", env_id=f"env-{i}",

@@ -69,6 +69,16 @@ class PackedBatch:
     def __len__(self) -> int:
         return int(self.actions.shape[0])
 
+    def split(self, parts: int) -> list[PackedBatch]:
+        """`parts` consecutive batches of equal size (views, no copy); len must divide evenly."""
+        n = len(self)
+        if parts < 1 or n % parts:
+            raise ValueError(f"cannot split {n} transitions into {parts} equal parts")
+        size = n // parts
+        names = [f.name for f in fields(PackedBatch)]
+        return [PackedBatch(**{k: getattr(self, k)[i * size:(i + 1) * size] for k in names})
+                for i in range(parts)]
+
     def unpack(self, spatial_shape: Sequence[int]) -> TransitionBatch:
         """Bool spatial arrays of per-row `spatial_shape` again."""
         return TransitionBatch(

@@ -6,7 +6,7 @@ import threading
 
 import zenoh
 
-from mapf.wire.session import Received
+from mapf.wire.session import Received, direct
 
 
 class InFlightQuery:
@@ -37,8 +37,9 @@ class InFlightQuery:
         self._done.clear()
         self._replies = []
         self.started += 1
-        handler = zenoh.handlers.Callback(self._on_reply, self._on_done)
-        self.session.get(selector, handler, payload=payload, timeout=timeout_s)
+        self.session.get(
+            selector, direct(self._on_reply, self._on_done), payload=payload, timeout=timeout_s
+        )
 
     def _on_reply(self, reply: zenoh.Reply) -> None:
         if reply.ok is not None:

@@ -9,8 +9,9 @@ import queue
 import socket
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 import zenoh
 
@@ -19,6 +20,7 @@ from mapf.wire.messages import Message
 from mapf.wire.settings import ServiceSettings, ZenohSettings, zenoh_config
 
 log = logging.getLogger("mapf.wire")
+T = TypeVar("T")
 
 
 class SessionError(RuntimeError):
@@ -98,8 +100,18 @@ class Router:
         # zenoh reads incoming traffic on 2 threads by default, and closing a session whose
         # link died (no FIN) blocks one ~10 s: two workers behind one cut link froze the whole
         # router, which then expired every session (measured, tests/system/test_multihost.py).
-        # Read by zenoh when the process opens its first session.
+        # Read by zenoh when the process opens its first session; then taken out again, so
+        # the services `mapf up` starts keep zenoh's defaults: 8 threads in each of them cost
+        # ~8% env-steps/s on 2 cores (more threads, more wake-ups; bench/e2e.py).
+        user_set = "ZENOH_RUNTIME" in os.environ
         os.environ.setdefault("ZENOH_RUNTIME", ROUTER_RUNTIME)
+        try:
+            self._open(endpoint, config_file)
+        finally:
+            if not user_set:
+                os.environ.pop("ZENOH_RUNTIME", None)
+
+    def _open(self, endpoint: str | list[str] | None, config_file: str | None) -> None:
         fixed = [endpoint] if isinstance(endpoint, str) else endpoint
         tries = 1 if fixed is not None or config_file else 5  # a free port may be taken meanwhile
         last: Exception | None = None
@@ -149,6 +161,19 @@ class _Counter:
             self.value += n
 
 
+def direct(
+    fn: Callable[[T], Any], drop: Callable[[], Any] | None = None
+) -> zenoh.handlers.Callback[T]:
+    """A zenoh callback run on the zenoh thread that received the item (`indirect=False`).
+
+    zenoh-python's default hands every item to a Python thread of its own first (and starts
+    a new thread for every `get`): one more wake-up and GIL hand-off per message. Measured on
+    2 cores, a get call took 74 µs direct and 210 µs indirect. Our callbacks only copy the
+    bytes into a queue and never call zenoh, so they are safe to run directly (NOTES).
+    """
+    return zenoh.handlers.Callback(fn, drop, indirect=False)
+
+
 class BoundedSubscriber:
     """Subscriber whose callback only copies the sample into a bounded queue.
 
@@ -168,7 +193,7 @@ class BoundedSubscriber:
         self._dropped = _Counter()
         self._received = _Counter()
         self._wake = wake  # set on every sample: one event can wake a loop over many sources
-        self._sub = session.declare_subscriber(key_expr, self._on_sample)
+        self._sub = session.declare_subscriber(key_expr, direct(self._on_sample))
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
         kind = "delete" if sample.kind == zenoh.SampleKind.DELETE else "put"
@@ -233,7 +258,7 @@ class QueryQueue:
         self._dropped = _Counter()
         self._received = _Counter()
         self._wake = wake
-        self._qbl = session.declare_queryable(key_expr, self._on_query)
+        self._qbl = session.declare_queryable(key_expr, direct(self._on_query))
 
     def _on_query(self, q: zenoh.Query) -> None:
         self._received.add()

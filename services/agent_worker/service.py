@@ -44,7 +44,9 @@ class AgentWorker:
         self.weights_key = k.weights(s.team, shell.id)
         self.envs: dict[str, EnvState] = {}
         self.last_round: int | None = None
-        self.trainer = Trainer(shell, self.team, s.sample_timeout_s, s.not_yet_backoff_s)
+        self.trainer = Trainer(
+            shell, self.team, s.sample_timeout_s, s.not_yet_backoff_s, s.batches_per_query
+        )
         self.obs = shell.subscribe("obs", k.obs_for_worker(shell.id), s.obs_queue)
         self.targets = shell.subscribe("target", k.target(s.team), maxsize=32)
         shell.counters.zero(

@@ -3,35 +3,41 @@
 from __future__ import annotations
 
 import time
+from collections import deque
 
+from mapf.learn.replay import PackedBatch
 from mapf.learn.team import SlotTeam
 from mapf.wire.inflight import InFlightQuery
-from mapf.wire.messages import PackedArrays, SampleReply
+from mapf.wire.messages import SampleReply
 from mapf.wire.session import Received
 from services.common import Shell
 
 
 class Trainer:
-    """Asks `replay/<team>/sample?n=slots·batch` ahead of need and trains when a batch is in.
+    """Asks `replay/<team>/sample?n=…` ahead of need and trains when a batch is in.
 
-    Each env step observed earns `updates_per_step` updates (as in LocalRunner); credit is
-    capped so a worker that falls behind skips updates (counted) instead of piling them up.
+    One query fetches `batches_per_query` updates' worth (slots · batch each), trained one
+    at a time. Each env step observed earns `updates_per_step` updates (as in LocalRunner);
+    credit is capped so a worker that falls behind skips updates (counted) instead of piling
+    them up.
     """
 
     def __init__(
-        self, shell: Shell, team: SlotTeam, timeout_s: float, backoff_s: float
+        self, shell: Shell, team: SlotTeam, timeout_s: float, backoff_s: float,
+        batches_per_query: int = 1,
     ) -> None:
         self.shell, self.team = shell, team
+        self.per_query = batches_per_query
+        self.want = batches_per_query * team.batch_transitions
         key = shell.keys.replay_sample(shell.settings.team)
-        self.selector = f"{key}?n={team.batch_transitions}"
+        self.selector = f"{key}?n={self.want}"
         self.fetch = InFlightQuery(shell.session, wake=shell.wake)
         self.timeout_s, self.backoff_s = timeout_s, backoff_s
-        self.ready: PackedArrays | None = None
+        self.ready: deque[PackedBatch] = deque()
         self.shape: tuple[int, ...] = ()
         self.credit = 0.0
         self.cap = 2.0 * max(1.0, team.cfg.updates_per_step)
         self.retry_at = 0.0
-        self.last: dict[str, float] = {}
 
     def earn(self) -> None:
         self.credit += self.team.cfg.updates_per_step
@@ -41,20 +47,17 @@ class Trainer:
 
     @property
     def can_train(self) -> bool:
-        return self.ready is not None and self.credit >= 1.0
+        return bool(self.ready) and self.credit >= 1.0
 
     def poll(self) -> None:
         """Collect a finished query, keep the next one in flight, train once if paid for."""
         replies = self.fetch.result()
         if replies is not None:
             self._collect(replies)
+        if len(self.ready) <= 1:
+            self._ask()  # the next batches travel while these train
         if self.can_train:
-            batch, self.ready = self.ready, None
-            self._ask()  # the next batch travels while this one trains
-            assert batch is not None
-            self._train(batch)
-        elif self.ready is None:
-            self._ask()
+            self._train(self.ready.popleft())
 
     def _ask(self) -> None:
         if not self.fetch.busy and time.monotonic() >= self.retry_at:
@@ -68,8 +71,9 @@ class Trainer:
         if msg is None:
             self.shell.counters.inc("sample_no_reply")
         elif msg.status == "ok" and msg.batch is not None and msg.spatial_shape is not None:
-            if len(msg.batch) == self.team.batch_transitions:
-                self.ready, self.shape = msg.batch, tuple(msg.spatial_shape)
+            if len(msg.batch) == self.want:
+                self.ready.extend(msg.batch.packed().split(self.per_query))
+                self.shape = tuple(msg.spatial_shape)
                 return
             self.shell.reject(self.selector, "wrong_batch_size", str(len(msg.batch)))
         else:
@@ -78,9 +82,9 @@ class Trainer:
             self.credit = min(self.credit, 1.0)
         self.retry_at = time.monotonic() + self.backoff_s
 
-    def _train(self, batch: PackedArrays) -> None:
+    def _train(self, batch: PackedBatch) -> None:
         self.credit -= 1.0
-        stats = self.team.train(batch.packed().unpack(self.shape))
+        stats = self.team.train(batch.unpack(self.shape))
         self.shell.counters.inc("updates")
         for k in ("loss", "q_mean"):
             if k in stats:
