@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from bench.report import sig
 from bench.services import ServiceProcess
 from mapf.commands.up_cmd import split_slots
 from mapf.learn.ensemble import SlotEnsemble
@@ -112,11 +113,6 @@ def _wait_version(sub: BoundedSubscriber, version: int, timeout_s: float) -> Tar
     raise RuntimeError(f"θ⁻ version {version} never arrived")
 
 
-def sig(ms: float) -> float:
-    """`ms` to 4 significant digits: a tiny net's baseline is ~0.01 ms; 2 decimals lose it."""
-    return float(f"{ms:.4g}")
-
-
 def run(preset: str, workers: int, slots: int, rounds: int) -> dict[str, Any]:
     torch.set_num_threads(1)
     cfg = get_preset(preset)
@@ -129,5 +125,5 @@ def run(preset: str, workers: int, slots: int, rounds: int) -> dict[str, Any]:
         "worker_partial_sum_ms": sig(wire["partial_sum_ms"]),
         "params": wire["params"], "weights_bytes": wire["weights_bytes"],
         "baseline_in_process_ms": sig(base),
-        "ratio": round(wire["round_ms"] / base, 3),
+        "ratio": sig(wire["round_ms"] / base),
     }

@@ -11,6 +11,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from bench.report import sig
 from mapf.rundir import read_metrics
 from mapf.wire.session import free_tcp_endpoint
 
@@ -93,5 +94,5 @@ def run(preset: str, minutes: float, repeats: int, local_threads: int,
         "local_threads": local_threads,
         "env_steps_per_s": round(dmed, 2), "baseline_env_steps_per_s": round(lmed, 2),
         "update_fraction": round(statistics.median(x["update_fraction"] for x in dist), 3),
-        "ratio": round(dmed / lmed, 3),
+        "ratio": sig(dmed / lmed),
     }

@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from bench.report import sig
 from bench.services import ServiceProcess
 from mapf.learn.presets import get_preset
 from mapf.learn.replay import PackedBatch, ReplayTable
@@ -158,6 +159,6 @@ def run(batch: int, messages: int, n_sample: int, samples: int, in_flight: int,
         "baseline_inserted_per_s": round(bmed["insert_per_s"]),
         "baseline_sampled_per_s": round(bmed["sample_per_s"]),
         "lost": sum(int(x["lost"]) for x in wire),
-        "insert_ratio": round(insert_ratio, 3), "sample_ratio": round(sample_ratio, 3),
-        "ratio": round(min(insert_ratio, sample_ratio), 3),
+        "insert_ratio": sig(insert_ratio), "sample_ratio": sig(sample_ratio),
+        "ratio": sig(min(insert_ratio, sample_ratio)),
     }

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
@@ -45,3 +46,27 @@ def test_router_rejects_a_missing_config_and_a_taken_port() -> None:
     finally:
         first.terminate()
         first.wait(10)
+
+
+ROUTER_ENV_PROBE = """
+import os, sys
+from mapf.wire.session import Router
+r = Router()
+print(os.environ.get("ZENOH_RUNTIME", "unset"))
+r.close()
+"""
+
+
+def test_router_runtime_stays_in_the_router_process() -> None:
+    """Services `mapf up` starts must not inherit the router's 8 receive threads."""
+    env = {k: v for k, v in os.environ.items() if k != "ZENOH_RUNTIME"}
+    done = subprocess.run([sys.executable, "-c", ROUTER_ENV_PROBE], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "unset"
+    mine = "(rx: (worker_threads: 3))"  # a user's own setting is left alone
+    done = subprocess.run([sys.executable, "-c", ROUTER_ENV_PROBE], cwd=ROOT,
+                          env={**env, "ZENOH_RUNTIME": mine}, capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == mine

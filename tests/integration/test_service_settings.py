@@ -27,6 +27,9 @@ BAD = [  # service, variable, value, what the message must say
     ("env_worker", "MAPF_ENV_ID", "a/b", "may not contain"),
     ("agent_worker", "MAPF_DEVICE", "tpu", "cpu, cuda"),
     ("agent_worker", "MAPF_TORCH_THREADS", "0", "greater than or equal to 1"),
+    ("agent_worker", "MAPF_CPUS", "4096", "not available here"),
+    ("agent_worker", "MAPF_CPUS", "0-x", "not a CPU list"),
+    ("agent_worker", "MAPF_BATCHES_PER_QUERY", "0", "greater than or equal to 1"),
     ("agent_worker", "MAPF_PRESET", "huge", "unknown preset"),
 ]
 

@@ -202,11 +202,35 @@ def test_plan_splits_slots_and_passes_settings_as_mapf_variables(tmp_path: Path)
                           "agent_worker-2", "env_worker-0", "env_worker-1"}
     assert [by_id[f"agent_worker-{i}"].env["MAPF_SLOTS"] for i in range(3)] == ["3", "3", "2"]
     assert {by_id[f"agent_worker-{i}"].env["MAPF_TORCH_THREADS"] for i in range(3)} == {"2"}
+    if len(os.sched_getaffinity(0)) < 6:  # 3 workers × 2 threads: not enough cores to pin
+        assert not any("MAPF_CPUS" in s.env for s in plan.services)
     assert by_id["env_worker-1"].env["MAPF_MAX_EPISODES"] == "60"  # 120 episodes over 2 envs
     for s in plan.services:
         assert s.env["MAPF_SERVICE_ID"] == s.id and s.env["MAPF_RUN"] == "my-run"
         assert s.env["MAPF_ZENOH__CONNECT"] == "tcp/127.0.0.1:7500"
         assert json.loads(s.env["MAPF_PRESET_OVERRIDES"]) == {"lr": 0.002}
+
+
+@pytest.mark.parametrize("argv, cpus", [
+    ([], ["1", "3"]),
+    (["--agent-threads", "2"], ["1,3", "5,6"]),
+    (["--agent-threads", "3"], [None, None]),  # 6 cores wanted, 4 there: the OS places them
+    (["--no-pin"], [None, None]),
+])
+def test_plan_gives_each_agent_worker_its_own_cores(
+    argv: list[str], cpus: list[str | None], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from mapf.cli import build_parser
+    from mapf.commands import up_cmd
+
+    monkeypatch.setattr(up_cmd.os, "sched_getaffinity", lambda pid: {6, 1, 5, 3})
+    args = build_parser().parse_args(
+        ["up", "--preset", "tiny", "--agent-workers", "2", "--out", str(tmp_path), *argv]
+    )
+    plan = up_cmd.make_plan(args)
+    got = [s.env.get("MAPF_CPUS") for s in plan.services if s.service == "agent_worker"]
+    assert got == cpus
+    assert not any("MAPF_CPUS" in s.env for s in plan.services if s.service != "agent_worker")
 
 
 @pytest.mark.parametrize("argv, message", [

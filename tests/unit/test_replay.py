@@ -120,6 +120,16 @@ def test_insert_packed_and_sample_packed() -> None:
         table.insert_packed(bad)
 
 
+def test_split_gives_equal_consecutive_parts() -> None:
+    packed = make_batch(range(6)).pack()
+    parts = packed.split(3)
+    assert [len(p) for p in parts] == [2, 2, 2]
+    for i, part in enumerate(parts):
+        assert_batches_equal(part.unpack(SHAPE), make_batch(range(2 * i, 2 * i + 2)))
+    with pytest.raises(ValueError, match="cannot split 6 transitions into 4"):
+        packed.split(4)
+
+
 def test_concat() -> None:
     cat = TransitionBatch.concat([make_batch(range(2)), make_batch(range(2, 5))])
     assert len(cat) == 5
