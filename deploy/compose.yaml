@@ -82,7 +82,7 @@ services:
       MAPF_MIN_SIZE:
       MAPF_SAMPLES_PER_INSERT:
       MAPF_ERROR_BUFFER:
-      MAPF_MAX_SAMPLE: ${MAPF_MAX_SAMPLE:-65536}
+      MAPF_MAX_SAMPLE: ${MAPF_MAX_SAMPLE:-262144}
       MAPF_INSERT_QUEUE: ${MAPF_INSERT_QUEUE:-4096}
       # Where the `checkpoints` volume is mounted (below): restored from on every start.
       MAPF_CHECKPOINT_DIR: /data/checkpoints

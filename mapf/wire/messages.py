@@ -138,6 +138,12 @@ class TransitionsMsg(Message):
         return self
 
 
+# The replay's default cap on n per sample query (MAPF_MAX_SAMPLE), and the most an agent
+# worker asks for at once: the paper preset's 700 slots × 128 × 2 batches is 179 200, about
+# 40 MB, well inside SampleReply.MAX_BYTES.
+SAMPLE_MAX_N = 262_144
+
+
 class SampleReply(Message):
     """replay → agent worker, answering `replay/<team>/sample?n=…`: a batch, or "not yet"."""
 

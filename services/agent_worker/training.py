@@ -8,7 +8,7 @@ from collections import deque
 from mapf.learn.replay import PackedBatch
 from mapf.learn.team import SlotTeam
 from mapf.wire.inflight import InFlightQuery
-from mapf.wire.messages import SampleReply
+from mapf.wire.messages import SAMPLE_MAX_N, SampleReply
 from mapf.wire.session import Received
 from services.common import Shell
 
@@ -27,8 +27,9 @@ class Trainer:
         batches_per_query: int = 1,
     ) -> None:
         self.shell, self.team = shell, team
-        self.per_query = batches_per_query
-        self.want = batches_per_query * team.batch_transitions
+        # Never more than the replay answers by default: a big team fetches one at a time.
+        self.per_query = max(1, min(batches_per_query, SAMPLE_MAX_N // team.batch_transitions))
+        self.want = self.per_query * team.batch_transitions
         key = shell.keys.replay_sample(shell.settings.team)
         self.selector = f"{key}?n={self.want}"
         self.fetch = InFlightQuery(shell.session, wake=shell.wake)

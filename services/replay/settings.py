@@ -7,6 +7,7 @@ from pathlib import Path
 from pydantic import Field, ValidationInfo, field_validator
 
 from mapf.learn.replay import SampleToInsertRatio
+from mapf.wire.messages import SAMPLE_MAX_N
 from services.settings import PresetSettings
 
 
@@ -17,7 +18,7 @@ class ReplaySettings(PresetSettings):
     min_size: int | None = Field(None, ge=1)  # default: the preset's min_replay
     samples_per_insert: float | None = Field(None, gt=0)  # None: no rate limiter
     error_buffer: float | None = Field(None, gt=0)  # default: 4096 × max(1, SPI)
-    max_sample: int = Field(65_536, ge=1)  # largest n a sample query may ask for
+    max_sample: int = Field(SAMPLE_MAX_N, ge=1)  # largest n a sample query may ask for
     insert_queue: int = Field(4096, ge=1)
     checkpoint_dir: Path | None = None  # None: no checkpoints, nothing restored
     checkpoint_every_s: float = Field(60.0, gt=0)

@@ -128,13 +128,20 @@ def test_act_push_train_and_rounds(
     monitor.wait_counter(AGENT_WORKER, "aw", "transitions_discarded", 2)
 
     # With a replay answering, each env step pays for one update of both slots.
-    replay = Serving(s, keys.replay_sample("0"), sample_answer(
-        lambda n: SampleReply(**STAMP.stamp("s"), team="0", status="ok", size=n,
-                              spatial_shape=SPATIAL, batch=packed_arrays(n, SPATIAL))))
+    asked: list[int] = []
+
+    def batch_for(n: int) -> SampleReply:
+        asked.append(n)
+        return SampleReply(**STAMP.stamp("s"), team="0", status="ok", size=n,
+                           spatial_shape=SPATIAL, batch=packed_arrays(n, SPATIAL))
+
+    replay = Serving(s, keys.replay_sample("0"), sample_answer(batch_for))
     for step in range(5, 12):
         env.send(step, 18 + step, [0, 1], [0, 1], [False, False])
         env.act()
     monitor.wait_counter(AGENT_WORKER, "aw", "updates", 1)
+    # One query fetches two updates' worth (MAPF_BATCHES_PER_QUERY=2) of 2 slots × batch.
+    assert asked and set(asked) == {2 * 2 * get_preset("tiny").batch_size}
     env.send(12, 30, [0, 1], [0, 1], [True, True], [10.0, 10.0], final=True)
     steps = [env.transitions().step for _ in range(9)]
     assert steps == [2, 5, 6, 7, 8, 9, 10, 11, 12]  # none for step 4: step 3 never came
