@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 ROOT = "mapf"
@@ -159,12 +160,19 @@ class Keys:
         return parse_tail(parts[2:])
 
 
+@functools.lru_cache(maxsize=4096)
+def _is_id(chunk: str) -> bool:
+    # Cached: every message's key is parsed, and a run has only a few hundred distinct chunks.
+    try:
+        check_id(chunk)
+    except InvalidId:
+        return False
+    return True
+
+
 def parse_tail(p: list[str]) -> ParsedKey | None:
     """Role and ids from the chunks after `mapf/<run>/`; None if no table row matches."""
-    try:
-        for c in p:
-            check_id(c)
-    except InvalidId:
+    if not all(map(_is_id, p)):
         return None
     match p:
         case ["env", env, "obs", worker]:
