@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 from pydantic import Field, ValidationError, ValidationInfo, field_validator
@@ -20,8 +21,6 @@ def _brief(e: ValidationError) -> str:
 
 def parse_cpus(text: str) -> set[int]:
     """The CPU ids of a list like "0,2-3" that this machine has; ValueError otherwise."""
-    import os
-
     cpus: set[int] = set()
     try:
         for part in text.split(","):
@@ -93,8 +92,6 @@ class TorchSettings(PresetSettings):
         Called from the loop's thread after the session is open: the affinity then holds
         the working thread (and threads it starts), not zenoh's network threads.
         """
-        import os
-
         import torch
 
         if self.cpus is not None:

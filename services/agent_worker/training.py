@@ -24,7 +24,7 @@ class Trainer:
 
     def __init__(
         self, shell: Shell, team: SlotTeam, timeout_s: float, backoff_s: float,
-        batches_per_query: int = 1,
+        batches_per_query: int,
     ) -> None:
         self.shell, self.team = shell, team
         # Never more than the replay answers by default: a big team fetches one at a time.
