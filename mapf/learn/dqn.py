@@ -123,9 +123,11 @@ class SlotLearner:
         weights, biases = ens.weights(), ens.biases()
         params = [*weights, *biases]  # stacked, slot axis first
         n_w = len(weights)
-        for p in params:
-            # Every chunk writes its own slots' rows, so the grads need no zero fill.
-            p.grad = torch.empty_like(p)
+        whole = s <= self.chunk_slots  # one chunk: its grads are the full grads, no copy
+        if not whole:
+            for p in params:
+                # Every chunk writes its own slots' rows, so the grads need no zero fill.
+                p.grad = torch.empty_like(p)
         # Stats stay tensors until the end: float() per chunk would sync a GPU 3× per chunk.
         loss_sum = torch.zeros((), device=dev)
         q_sum = torch.zeros((), device=dev)
@@ -144,7 +146,7 @@ class SlotLearner:
                 y = double_dqn_target(
                     rewards[c0:c1], dones[c0:c1], q_next_online, q_next_target, self.gamma
                 )
-            views = [p[c0:c1] for p in params]
+            views = params if whole else [p[c0:c1] for p in params]
             q = stacked_forward(views[:n_w], views[n_w:], obs[c0:c1])
             q_sa = q.gather(2, actions[c0:c1].unsqueeze(2)).squeeze(2)
             per_slot = F.huber_loss(q_sa, y, reduction="none", delta=self.huber_delta).mean(1)
@@ -152,8 +154,11 @@ class SlotLearner:
             grads = torch.autograd.grad(loss, views)
             with torch.no_grad():
                 for p, g in zip(params, grads, strict=True):
-                    assert p.grad is not None
-                    p.grad[c0:c1].copy_(g)
+                    if whole:
+                        p.grad = g
+                    else:
+                        assert p.grad is not None
+                        p.grad[c0:c1].copy_(g)
             loss_sum += loss.detach()
             q_sum += q_sa.detach().sum()
             td_sum += (y - q_sa.detach()).abs().sum()

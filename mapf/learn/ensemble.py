@@ -73,6 +73,17 @@ def mlp_forward(flat: torch.Tensor, spec: NetSpec, x: torch.Tensor) -> torch.Ten
     return h
 
 
+def group_ranks(rel: np.ndarray, n_groups: int) -> tuple[np.ndarray, np.ndarray, int]:
+    """(rel, rank, width): rank[j] is item j's place among the items of its group rel[j]
+    (stable order), width the largest group's size. rel holds ints in [0, n_groups)."""
+    counts = np.bincount(rel, minlength=n_groups)
+    order = np.argsort(rel, kind="stable")
+    starts = np.cumsum(counts) - counts
+    rank = np.empty_like(rel)
+    rank[order] = np.arange(rel.shape[0]) - starts[rel[order]]
+    return rel, rank, int(counts.max())
+
+
 def stacked_forward(
     weights: Sequence[torch.Tensor], biases: Sequence[torch.Tensor], x: torch.Tensor
 ) -> torch.Tensor:
@@ -112,11 +123,13 @@ class SlotEnsemble(nn.Module):
 
     def weights(self) -> list[nn.Parameter]:
         """Stacked weights, one (S, in, out) per layer."""
-        return [self.get_parameter(f"w{k}") for k in range(self._n_layers)]
+        # _parameters directly: get_parameter parses a dotted path, ~2 µs a call, and the
+        # acting and training paths ask for these several times per step.
+        return [self._parameters[f"w{k}"] for k in range(self._n_layers)]  # type: ignore[misc]
 
     def biases(self) -> list[nn.Parameter]:
         """Stacked biases, one (S, 1, out) per layer."""
-        return [self.get_parameter(f"b{k}") for k in range(self._n_layers)]
+        return [self._parameters[f"b{k}"] for k in range(self._n_layers)]  # type: ignore[misc]
 
     def forward_slots(self, x: torch.Tensor, start: int, stop: int) -> torch.Tensor:
         """(stop-start, B, D) -> (stop-start, B, A) through slots [start, stop) (param views)."""
@@ -142,30 +155,26 @@ class SlotEnsemble(nn.Module):
         Bodies are grouped by slot into one zero-padded (S', Bmax, D) tensor and run as one
         baddbmm per layer; weights are never gathered per body (that would cost N×P memory).
         Only the slot range [min, max] that is used runs, as parameter views: round-robin maps
-        with fewer bodies than slots use a prefix.
+        with fewer bodies than slots use a prefix. The grouping is index arithmetic on N
+        small ints, done in numpy: as torch ops it cost twice the forward pass itself.
         """
         x = x.to(self.device)
-        slots_t = torch.as_tensor(slots, dtype=torch.long, device=x.device).reshape(-1)
-        n = slots_t.shape[0]
+        ids = np.asarray(slots.cpu() if isinstance(slots, torch.Tensor) else slots)
+        ids = ids.astype(np.int64, copy=False).reshape(-1)
+        n = ids.shape[0]
         if x.ndim != 2 or x.shape[0] != n:
             raise ValueError(f"x must be (N={n}, D), got {tuple(x.shape)}")
         if n == 0:
             return x.new_zeros((0, self.spec.n_actions))
-        lo, hi = int(slots_t.min()), int(slots_t.max()) + 1
+        lo, hi = int(ids.min()), int(ids.max()) + 1
         if lo < 0 or hi > self.n_slots:
             raise ValueError(f"slot ids must be in [0, {self.n_slots}), got [{lo}, {hi - 1}]")
-        rel = slots_t - lo
-        counts = torch.bincount(rel, minlength=hi - lo)
-        order = torch.argsort(rel, stable=True)
-        grouped = rel[order]
-        starts = torch.cumsum(counts, 0) - counts
-        rank = torch.arange(n, device=x.device) - starts[grouped]  # position within its slot
-        padded = x.new_zeros((hi - lo, int(counts.max()), x.shape[1]))
-        padded[grouped, rank] = x[order]
-        q = self.forward_slots(padded, lo, hi)
-        out = x.new_empty((n, self.spec.n_actions))
-        out[order] = q[grouped, rank]
-        return out
+        rel, rank, width = group_ranks(ids - lo, hi - lo)
+        rel_t = torch.from_numpy(rel).to(x.device)
+        rank_t = torch.from_numpy(rank).to(x.device)
+        padded = x.new_zeros((hi - lo, width, x.shape[1]))
+        padded[rel_t, rank_t] = x
+        return self.forward_slots(padded, lo, hi)[rel_t, rank_t]
 
     @torch.no_grad()
     def sum_flat(self) -> torch.Tensor:
