@@ -18,6 +18,23 @@ def epsilon_greedy(q_values: torch.Tensor, eps: float, rng: np.random.Generator)
     return np.where(explore, rng.integers(0, n_actions, size=n), greedy)
 
 
+def isin_ids(ids: np.ndarray, among: np.ndarray) -> np.ndarray:
+    """np.isin(ids, among) for small non-negative int ids, by a lookup table.
+
+    Body ids index an episode's bodies, so a table of max+1 bools is small; np.isin sorts
+    and costs ~14 µs on a dozen ids, where this costs ~2. Other ids fall back to np.isin.
+    """
+    if ids.size == 0 or among.size == 0:
+        return np.zeros(ids.shape, dtype=bool)
+    lo = min(int(ids.min()), int(among.min()))
+    hi = max(int(ids.max()), int(among.max()))
+    if lo < 0 or hi >= 1 << 24:
+        return np.isin(ids, among)
+    table = np.zeros(hi + 1, dtype=bool)
+    table[among] = True
+    return table[ids]
+
+
 def round_robin_slots(n_bodies: int, n_slots: int) -> np.ndarray:
     """Body i is driven by slot i mod S (DESIGN §1: a slot may drive several bodies)."""
     return np.arange(n_bodies, dtype=np.int64) % n_slots

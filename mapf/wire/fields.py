@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from typing import Annotated, Any, Self
 
 import numpy as np
 from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, model_validator
@@ -66,6 +66,16 @@ class WireModel(BaseModel):
 
     model_config = ConfigDict(strict=True, frozen=True, extra="forbid")
 
+    @classmethod
+    def trusted(cls, **fields: Any) -> Self:
+        """Built without validation, for the hot path of a service that sends what it made.
+
+        The arrays must already have the field's dtype (what validation would cast to):
+        every receiver validates at its edge and rejects anything else. Validating our own
+        freshly made messages cost ~30 µs each, several times per env step.
+        """
+        return cls.model_construct(**fields)
+
 
 class PackedArrays(WireModel):
     """The arrays of a `PackedBatch` (s and s′ bit-packed), checked for consistent rows."""
@@ -94,7 +104,8 @@ class PackedArrays(WireModel):
 
     @classmethod
     def of(cls, b: PackedBatch) -> PackedArrays:
-        return cls(
+        """The arrays of `b` (a ReplayTable's or our own: dtypes as the fields want)."""
+        return cls.trusted(
             spatial=b.spatial, features=b.features, actions=b.actions, rewards=b.rewards,
             next_spatial=b.next_spatial, next_features=b.next_features, dones=b.dones,
         )

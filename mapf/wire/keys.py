@@ -27,17 +27,27 @@ def check_id(value: object, what: str = "id") -> str:
     """`value` if it is a non-empty str usable as one key chunk, else InvalidId naming `what`."""
     if not isinstance(value, str):
         raise InvalidId(f"{what} must be a string, got {type(value).__name__}")
+    problem = _id_problem(value)
+    if problem is not None:
+        raise InvalidId(f"{what} {problem}")
+    return value
+
+
+@functools.lru_cache(maxsize=4096)
+def _id_problem(value: str) -> str | None:
+    # Cached: every message's ids and keys are checked, and a run has only a few hundred
+    # distinct ones; the per-character scan was ~1.6 µs an id, many times per message.
     if not value:
-        raise InvalidId(f"{what} must not be empty")
+        return "must not be empty"
     if len(value) > MAX_ID_LEN:
-        raise InvalidId(f"{what} is {len(value)} characters long; at most {MAX_ID_LEN} allowed")
+        return f"is {len(value)} characters long; at most {MAX_ID_LEN} allowed"
     bad = sorted({c for c in value if c in _FORBIDDEN or c.isspace() or not c.isprintable()})
     if bad:
-        raise InvalidId(
-            f"{what} {value!r} contains {', '.join(repr(c) for c in bad)}; "
+        return (
+            f"{value!r} contains {', '.join(repr(c) for c in bad)}; "
             "ids may not contain '/', '*', '$', '?', '#' or whitespace"
         )
-    return value
+    return None
 
 
 def sanitize_id(value: str, fill: str = "-") -> str:
@@ -160,14 +170,8 @@ class Keys:
         return parse_tail(parts[2:])
 
 
-@functools.lru_cache(maxsize=4096)
 def _is_id(chunk: str) -> bool:
-    # Cached: every message's key is parsed, and a run has only a few hundred distinct chunks.
-    try:
-        check_id(chunk)
-    except InvalidId:
-        return False
-    return True
+    return _id_problem(chunk) is None
 
 
 def parse_tail(p: list[str]) -> ParsedKey | None:

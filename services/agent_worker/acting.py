@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mapf.learn.acting import PendingTransitions
+from mapf.learn.acting import PendingTransitions, isin_ids
 from mapf.learn.inputs import unpack_spatial
 from mapf.learn.replay import TransitionBatch
 from mapf.learn.team import SlotTeam
@@ -39,7 +39,7 @@ def complete(state: EnvState, msg: ObsMsg) -> tuple[PackedArrays | None, int]:
     if held.size == 0:
         return None, 0
     follows = msg.episode == state.episode and msg.step == state.step + 1
-    if not follows or not np.isin(held, msg.body_ids).all():
+    if not follows or not isin_ids(held, msg.body_ids).all():
         state.pending.clear()
         return None, int(held.size)
     size = int(max(held.max(), msg.body_ids.max())) + 1
@@ -53,7 +53,7 @@ def complete(state: EnvState, msg: ObsMsg) -> tuple[PackedArrays | None, int]:
     )
     if batch is None:
         return None, 0
-    return PackedArrays(
+    return PackedArrays.trusted(
         spatial=batch.spatial, features=batch.features, actions=batch.actions,
         rewards=batch.rewards, next_spatial=batch.next_spatial,
         next_features=batch.next_features, dones=batch.dones,

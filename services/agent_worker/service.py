@@ -134,7 +134,7 @@ class AgentWorker:
         return None
 
     def push(self, msg: ObsMsg, batch: PackedArrays) -> None:
-        out = TransitionsMsg(
+        out = TransitionsMsg.trusted(
             **self.shell.stamp(self.insert_key), team=self.s.team, env=msg.env,
             episode=msg.episode, step=msg.step, global_step=msg.global_step,
             spatial_shape=msg.spatial_shape, batch=batch,
@@ -144,7 +144,7 @@ class AgentWorker:
 
     def reply(self, msg: ObsMsg, bodies: np.ndarray, actions: np.ndarray) -> None:
         key = self.shell.keys.act(msg.env, self.shell.id)
-        self.shell.publish(key, ActMsg(
+        self.shell.publish(key, ActMsg.trusted(
             **self.shell.stamp(key), env=msg.env, episode=msg.episode, step=msg.step,
             body_ids=bodies, actions=actions.astype(np.int8),
         ))

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mapf.learn.acting import isin_ids
 from mapf.learn.inputs import pack_spatial
 from mapf.wire.messages import ActMsg, ObsMsg
 from mapf.wire.session import BoundedSubscriber
@@ -76,7 +77,7 @@ class Exchange:
             if bodies.size == 0:
                 continue
             key = self.shell.keys.obs(self.env, worker)
-            msg = ObsMsg(
+            msg = ObsMsg.trusted(
                 **self.shell.stamp(key), run=self.shell.settings.run, env=self.env,
                 episode=st.episode, step=st.step, global_step=st.global_step,
                 epsilon=st.epsilon, body_ids=bodies, slots=slots[bodies],
@@ -124,12 +125,12 @@ class Exchange:
             self.shell.counters.inc("stale_acts")
             return
         want = expect.get(worker or "")
-        if want is None or not np.isin(msg.body_ids, want).all():
+        if want is None or not isin_ids(msg.body_ids, want).all():
             self.shell.reject(key, "unexpected_bodies", f"step {msg.step}")
             return
         actions[msg.body_ids] = msg.actions
         self.shell.counters.inc("acts_received")
-        rest = want[~np.isin(want, msg.body_ids)]
+        rest = want[~isin_ids(want, msg.body_ids)]
         if rest.size:
             expect[str(worker)] = rest
         else:

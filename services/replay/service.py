@@ -130,8 +130,8 @@ class ReplayService:
                                detail=f"inserts {t.inserts}, samples {t.samples}")
         batch = PackedArrays.of(t.sample_packed(n))
         self.shell.counters.inc("sampled_batches")
-        return SampleReply(**stamp, team=self.team, size=t.size, status="ok",
-                           spatial_shape=t.spatial_shape, batch=batch)
+        return SampleReply.trusted(**stamp, team=self.team, size=t.size, status="ok",
+                                   spatial_shape=t.spatial_shape, batch=batch)
 
     def info(self) -> ReplayInfo:
         t = self.table
