@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Self
+from typing import Annotated, Any, TypeVar, cast
 
 import numpy as np
 from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, model_validator
@@ -61,20 +61,23 @@ def check_actions(a: np.ndarray) -> None:
         raise ValueError(f"actions must be in [0, {N_ACTIONS}), got [{a.min()}, {a.max()}]")
 
 
+W = TypeVar("W", bound="WireModel")
+
+
 class WireModel(BaseModel):
     """Strict (no coercion: "3" is not 3), frozen, and no unknown fields."""
 
     model_config = ConfigDict(strict=True, frozen=True, extra="forbid")
 
     @classmethod
-    def trusted(cls, **fields: Any) -> Self:
+    def trusted(cls: type[W], **fields: Any) -> W:
         """Built without validation, for the hot path of a service that sends what it made.
 
         The arrays must already have the field's dtype (what validation would cast to):
         every receiver validates at its edge and rejects anything else. Validating our own
         freshly made messages cost ~30 µs each, several times per env step.
         """
-        return cls.model_construct(**fields)
+        return cast(W, cls.model_construct(**fields))  # the pydantic plugin types it as the base
 
 
 class PackedArrays(WireModel):
