@@ -73,15 +73,18 @@ def mlp_forward(flat: torch.Tensor, spec: NetSpec, x: torch.Tensor) -> torch.Ten
     return h
 
 
-def group_ranks(rel: np.ndarray, n_groups: int) -> tuple[np.ndarray, np.ndarray, int]:
-    """(rel, rank, width): rank[j] is item j's place among the items of its group rel[j]
-    (stable order), width the largest group's size. rel holds ints in [0, n_groups)."""
-    counts = np.bincount(rel, minlength=n_groups)
-    order = np.argsort(rel, kind="stable")
+def group_ranks(groups: np.ndarray, n_groups: int) -> tuple[np.ndarray, int]:
+    """Each item's place within its group (stable order), and the largest group's size.
+
+    `groups` holds ints in [0, n_groups); items j with groups[j] == g get ranks 0, 1, … in
+    the order they appear.
+    """
+    counts = np.bincount(groups, minlength=n_groups)
+    order = np.argsort(groups, kind="stable")
     starts = np.cumsum(counts) - counts
-    rank = np.empty_like(rel)
-    rank[order] = np.arange(rel.shape[0]) - starts[rel[order]]
-    return rel, rank, int(counts.max())
+    rank = np.empty_like(groups)
+    rank[order] = np.arange(groups.shape[0]) - starts[groups[order]]
+    return rank, int(counts.max())
 
 
 def stacked_forward(
@@ -169,7 +172,8 @@ class SlotEnsemble(nn.Module):
         lo, hi = int(ids.min()), int(ids.max()) + 1
         if lo < 0 or hi > self.n_slots:
             raise ValueError(f"slot ids must be in [0, {self.n_slots}), got [{lo}, {hi - 1}]")
-        rel, rank, width = group_ranks(ids - lo, hi - lo)
+        rel = ids - lo
+        rank, width = group_ranks(rel, hi - lo)
         rel_t = torch.from_numpy(rel).to(x.device)
         rank_t = torch.from_numpy(rank).to(x.device)
         padded = x.new_zeros((hi - lo, width, x.shape[1]))

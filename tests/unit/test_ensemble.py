@@ -2,11 +2,19 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import torch
 from torch import nn
 
-from mapf.learn.ensemble import NetSpec, SlotEnsemble, flat_layout, init_flat, mlp_forward
+from mapf.learn.ensemble import (
+    NetSpec,
+    SlotEnsemble,
+    flat_layout,
+    group_ranks,
+    init_flat,
+    mlp_forward,
+)
 
 SPEC = NetSpec(obs_dim=11, n_actions=5, hidden=(7, 6))
 
@@ -135,3 +143,13 @@ def test_state_dict_round_trip() -> None:
     for i in range(3):
         assert torch.equal(a.get_slot_flat(i), b.get_slot_flat(i))
     assert set(a.state_dict()) == {"w0", "b0", "w1", "b1", "w2", "b2"}
+
+
+@pytest.mark.parametrize("groups", [[2, 0, 2, 2, 1, 3, 0], [0], [1, 1, 1], [3, 2, 1, 0]], ids=str)
+def test_group_ranks_counts_places_in_order_of_appearance(groups: list[int]) -> None:
+    rank, width = group_ranks(np.array(groups, dtype=np.int64), 4)
+    seen: dict[int, int] = {}
+    for g, r in zip(groups, rank.tolist(), strict=True):
+        assert r == seen.get(g, 0)  # 0 for a group's first item, then 1, 2, …
+        seen[g] = r + 1
+    assert width == max(seen.values())
