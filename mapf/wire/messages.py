@@ -96,6 +96,8 @@ class ObsMsg(Message):
         check_packed("obs", self.obs, self.spatial_shape)
         if n and int(self.slots.min()) < 0:
             raise ValueError("obs: slots must be >= 0")
+        if n and int(self.body_ids.min()) < 0:  # they index the worker's per-body arrays
+            raise ValueError("obs: body_ids must be >= 0")
         return self
 
 

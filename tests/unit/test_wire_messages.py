@@ -102,6 +102,8 @@ def test_obs_rows_must_agree() -> None:
         _obs(obs=np.zeros((4, 60), np.uint8))
     with pytest.raises(ValidationError, match="slots must be >= 0"):
         _obs(slots=np.array([0, -1, 0, 0]))
+    with pytest.raises(ValidationError, match="body_ids must be >= 0"):
+        _obs(body_ids=np.array([0, 1, -2, 3]))
     with pytest.raises(ValidationError, match="epsilon"):
         _obs(epsilon=1.5)
 
