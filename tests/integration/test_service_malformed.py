@@ -99,7 +99,8 @@ def test_malformed_payloads_are_rejected_counted_and_logged_once(
     (info,) = query(s, keys.replay_info("0"), timeout_s=5)
     assert decode(ReplayInfo, info.payload).rejected == expected[REPLAY]
     (tgt,) = query(s, keys.target("0"), timeout_s=5)
-    assert decode(TargetMsg, tgt.payload).version == 0
+    # env1 drives aw meanwhile, so real rounds may close; none may count the malformed sender.
+    assert "evil" not in decode(TargetMsg, tgt.payload).contributors
     for service in ids:
         assert services.stop(procs[service]) == 0
         log = procs[service].output()
