@@ -24,8 +24,13 @@ def test_one_event_wakes_for_samples_and_queries(open_client: Open, keys: Keys) 
     qq = QueryQueue(b, keys.replay_info("0"), maxsize=1, wake=wake)
     pubs = Publishers(a)
     assert wait_matching(pubs.get(keys.ctl("stop")), 5)
-    pubs.put(keys.ctl("stop"), b"x")
-    assert wake.wait(5) and sub.get(timeout=1) is not None
+    # Matching can be reported a moment before the route carries data (a lost first put in
+    # CI): what this test checks is the wake, so put until one arrives.
+    for _ in range(10):
+        pubs.put(keys.ctl("stop"), b"x", block=True)
+        if wake.wait(0.5):
+            break
+    assert wake.is_set() and sub.get(timeout=1) is not None
     wake.clear()
     fetch = InFlightQuery(a)
     fetch.start(keys.replay_info("0"), timeout_s=0.5)
