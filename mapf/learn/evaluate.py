@@ -52,8 +52,8 @@ class SlotsPolicy:
     @torch.no_grad()
     def act(self, world: GridWorld, obs: Observation) -> np.ndarray:
         x = torch.from_numpy(to_input(obs.spatial, obs.features)).to(self.ensemble.device)
-        slots = torch.from_numpy(round_robin_slots(world.n_agents, self.ensemble.n_slots))
-        q = self.ensemble.act_values(slots.to(self.ensemble.device), x)
+        slots = round_robin_slots(world.n_agents, self.ensemble.n_slots)
+        q = self.ensemble.act_values(slots, x)
         return q.argmax(dim=1).cpu().numpy().astype(np.int64)
 
 

@@ -57,7 +57,7 @@ class SlotTeam:
         if slots.size == 0:
             return np.zeros(0, dtype=np.int64)
         x = torch.from_numpy(to_input(spatial, features)).to(self.device)
-        q = self.ensemble.act_values(torch.from_numpy(slots).to(self.device), x)
+        q = self.ensemble.act_values(slots, x)  # slot ids stay numpy: act_values groups on the host
         return epsilon_greedy(q, eps, rng)
 
     def train(self, batch: TransitionBatch) -> dict[str, float]:
