@@ -17,7 +17,7 @@ class AgentSettings(TorchSettings):
     sample_timeout_s: float = Field(2.0, gt=0)
     # Updates' worth of transitions one sample query fetches: every query costs a get, a
     # reply and their wake-ups in two processes, more than the bytes (README "Assumptions").
-    batches_per_query: int = Field(2, ge=1, le=64)
+    batches_per_query: int = Field(8, ge=1, le=64)
     not_yet_backoff_s: float = Field(0.2, ge=0)
     obs_queue: int = Field(256, ge=1)
 

@@ -140,8 +140,8 @@ def test_act_push_train_and_rounds(
         env.send(step, 18 + step, [0, 1], [0, 1], [False, False])
         env.act()
     monitor.wait_counter(AGENT_WORKER, "aw", "updates", 1)
-    # One query fetches two updates' worth (MAPF_BATCHES_PER_QUERY=2) of 2 slots × batch.
-    assert asked and set(asked) == {2 * 2 * get_preset("tiny").batch_size}
+    # One query fetches eight updates' worth (MAPF_BATCHES_PER_QUERY=8) of 2 slots × batch.
+    assert asked and set(asked) == {8 * 2 * get_preset("tiny").batch_size}
     env.send(12, 30, [0, 1], [0, 1], [True, True], [10.0, 10.0], final=True)
     steps = [env.transitions().step for _ in range(9)]
     assert steps == [2, 5, 6, 7, 8, 9, 10, 11, 12]  # none for step 4: step 3 never came
