@@ -1,4 +1,4 @@
-"""Per env: complete last step's transitions from an ObsMsg, then act for the bodies still going."""
+"""Per env: act for an ObsMsg's bodies, complete last step's transitions, hold this step's."""
 
 from __future__ import annotations
 
@@ -60,18 +60,33 @@ def complete(state: EnvState, msg: ObsMsg) -> tuple[PackedArrays | None, int]:
     ), 0
 
 
-def act(
-    state: EnvState, msg: ObsMsg, team: SlotTeam, rng: np.random.Generator
-) -> tuple[np.ndarray, np.ndarray]:
-    """(body ids, actions) for the message's bodies that are not done; holds their (s, a)."""
-    state.episode, state.step = msg.episode, msg.step
+@dataclass
+class Decision:
+    """The actions for one ObsMsg's bodies that are still going, with the (s) they act from."""
+
+    bodies: np.ndarray  # int64 body ids
+    packed: np.ndarray  # their bit-packed s
+    features: np.ndarray
+    actions: np.ndarray  # int64
+
+
+def act(msg: ObsMsg, team: SlotTeam, rng: np.random.Generator) -> Decision:
+    """ε-greedy actions for the message's bodies that are not done (reads no env state)."""
     going = ~msg.dones
     bodies = msg.body_ids[going]
     if msg.episode_done or bodies.size == 0:
-        state.pending.clear()
-        return bodies[:0], np.zeros(0, dtype=np.int64)
+        none = np.zeros(0, dtype=np.int64)
+        return Decision(bodies[:0], msg.obs[:0], msg.features[:0], none)
     packed, features = msg.obs[going], msg.features[going]
     spatial = unpack_spatial(packed, msg.spatial_shape)
     actions = team.act(msg.slots[going], spatial, features, msg.epsilon, rng)
-    state.pending.hold(bodies, packed, features, actions)
-    return bodies, actions
+    return Decision(bodies, packed, features, actions)
+
+
+def hold(state: EnvState, msg: ObsMsg, decision: Decision) -> None:
+    """Keep (s, a) for the next step to complete; call after `complete` for the same msg."""
+    state.episode, state.step = msg.episode, msg.step
+    if decision.bodies.size == 0:
+        state.pending.clear()
+    else:
+        state.pending.hold(decision.bodies, decision.packed, decision.features, decision.actions)

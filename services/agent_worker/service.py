@@ -21,14 +21,14 @@ from mapf.wire.messages import (
     WireSpec,
 )
 from mapf.wire.session import query
-from services.agent_worker.acting import EnvState, act, complete
+from services.agent_worker.acting import EnvState, act, complete, hold
 from services.agent_worker.settings import AgentSettings
 from services.agent_worker.training import Trainer
 from services.common import SLOTS, Shell
 
 
 class AgentWorker:
-    """Obs in → transitions to the replay, actions back at once → then train; θ⁻ rounds."""
+    """Obs in → actions back at once, transitions to the replay → then train; θ⁻ rounds."""
 
     def __init__(self, s: AgentSettings, shell: Shell) -> None:
         self.s, self.shell = s, shell
@@ -118,15 +118,18 @@ class AgentWorker:
             return self.shell.reject(key, "bad_slot", f"slot {int(msg.slots.max())}")
         if tuple(msg.spatial_shape) != self.spatial_shape:
             return self.shell.reject(key, "wrong_shape", f"spatial {list(msg.spatial_shape)}")
+        # Actions first: the env (and every other worker) waits for them; the transitions
+        # can go to the replay a moment later.
+        decision = act(msg, self.team, self.rng)
+        if decision.bodies.size:
+            self.reply(msg, decision.bodies, decision.actions)
         state = self.envs.setdefault(msg.env, EnvState())
         batch, discarded = complete(state, msg)
         if discarded:
             self.shell.counters.inc("transitions_discarded", discarded)
         if batch is not None:
             self.push(msg, batch)
-        bodies, actions = act(state, msg, self.team, self.rng)
-        if bodies.size:
-            self.reply(msg, bodies, actions)
+        hold(state, msg, decision)
         if msg.episode_done:
             del self.envs[msg.env]
         self.trainer.earn()
