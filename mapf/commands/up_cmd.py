@@ -30,6 +30,7 @@ from mapf.wire.settings import DEFAULT_ROUTER, ZenohSettings
 TEAM = "0"
 START_TIMEOUT_S = 120.0  # torch imports on a loaded 2-core machine take a while
 POLL_S = 0.2
+PEER_LISTEN = "tcp/127.0.0.1:0"  # each peer service's own endpoint: any free loopback port
 _ENDPOINT = re.compile(r"^(?P<proto>[a-z][a-z0-9+-]*)/(?P<host>.+):(?P<port>\d+)$")
 
 
@@ -52,6 +53,10 @@ def add_parser(sub: Any) -> None:
                    help="run directory (default runs/<preset>-up-<time>)")
     p.add_argument("--listen", default=DEFAULT_ROUTER,
                    help=f"the router's endpoint (default {DEFAULT_ROUTER})")
+    p.add_argument("--zenoh-mode", choices=["peer", "client"], default="peer",
+                   help="how the services join: peer (default: they also talk to each other "
+                        "directly on loopback; the router keeps discovery and outside "
+                        "watchers) or client (every message through the router)")
     p.add_argument("--run", default=None, help="run id in the keys (default: from --out)")
     p.add_argument("--device", default="cpu", help="agent workers' device: cpu | cuda")
     p.add_argument("--seed", type=int, default=None)
@@ -103,6 +108,22 @@ def agent_cpus(workers: int, threads: int, pin: bool) -> list[str | None]:
     return [",".join(map(str, cpus[i * threads:(i + 1) * threads])) for i in range(workers)]
 
 
+def zenoh_mode_env(mode: str) -> dict[str, str]:
+    """The services' MAPF_ZENOH__* for `--zenoh-mode`.
+
+    Peers on one host (DESIGN §1) still connect to the router, which gossips their loopback
+    endpoints, and then send to each other directly: one hop per message instead of two. On
+    2 cores that took the router's 0.65 ms of CPU per env step to 0.09 and gave ~9 % more
+    env-steps/s (README "Assumptions"). Clients and `zenoh` CLI sessions on the router still
+    see every message, since the router subscribes for them.
+    """
+    if mode == "client":
+        return {"MAPF_ZENOH__MODE": "client"}
+    if mode == "peer":
+        return {"MAPF_ZENOH__MODE": "peer", "MAPF_ZENOH__LISTEN": json.dumps([PEER_LISTEN])}
+    raise ValueError(f"--zenoh-mode {mode!r}: choose peer or client")
+
+
 def make_plan(args: argparse.Namespace) -> Plan:
     check_device(args.device)
     if args.agent_threads < 1:
@@ -121,9 +142,10 @@ def make_plan(args: argparse.Namespace) -> Plan:
     overrides = {k: v for k, v in full.items() if named[k] != v}
     common = {
         "MAPF_RUN": keys.run, "MAPF_TEAM": TEAM, "MAPF_PRESET": base.name,
-        "MAPF_PRESET_OVERRIDES": json.dumps(overrides), "MAPF_ZENOH__MODE": "client",
-        "MAPF_ZENOH__CONNECT": connect, "MAPF_METRICS_INTERVAL_S": "1.0",
+        "MAPF_PRESET_OVERRIDES": json.dumps(overrides), "MAPF_ZENOH__CONNECT": connect,
+        "MAPF_METRICS_INTERVAL_S": "1.0",
         "OMP_NUM_THREADS": "1",  # one torch thread per process (services' default) and BLAS
+        **zenoh_mode_env(args.zenoh_mode),
     }
 
     def spec(service: str, sid: str, **extra: str) -> ServiceSpec:

@@ -113,12 +113,15 @@ def test_up_tiny_run_writes_a_run_dir_that_eval_reads(tmp_path: Path) -> None:
     assert 0.0 <= json.loads(summary.read_text())["completion"] <= 1.0
 
 
-def start_training(tmp_path: Path, out: Path, run: str) -> subprocess.Popen[bytes]:
+def start_training(
+    tmp_path: Path, out: Path, run: str, listen: str | None = None
+) -> subprocess.Popen[bytes]:
     """`mapf up` in the background, returned once its first episode is in metrics.jsonl."""
     with (tmp_path / "up.log").open("w") as log:
         proc = subprocess.Popen(
             [sys.executable, "-m", "mapf.cli", "up", "--preset", "tiny", "--agent-workers", "2",
-             "--out", str(out), "--listen", free_tcp_endpoint(), "--run", run, "--no-eval"],
+             "--out", str(out), "--listen", listen or free_tcp_endpoint(), "--run", run,
+             "--no-eval"],
             cwd=ROOT, stdout=log, stderr=subprocess.STDOUT,
         )
     try:
@@ -148,6 +151,36 @@ def test_sigint_stops_everything_within_seconds(tmp_path: Path) -> None:
         if proc.poll() is None:
             proc.kill()
             proc.wait(10)
+
+
+@pytest.mark.slow
+def test_zenoh_cli_on_the_router_sees_the_peer_services_traffic(tmp_path: Path) -> None:
+    """The services talk peer to peer; a `zenoh` client on the router still sees obs and acts."""
+    out, run, listen = tmp_path / "run", run_id(), free_tcp_endpoint()
+    proc = start_training(tmp_path, out, run, listen)
+    cli = subprocess.Popen(
+        [str(Path(sys.executable).parent / "zenoh"), "--mode", "client", "--connect", listen,
+         "--cfg", "scouting/multicast/enabled:false",
+         "subscribe", "-k", f"mapf/{run}/env/**", "--decoder", "mapf"],
+        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+    )
+    try:
+        assert cli.stdout is not None
+        kinds: set[str] = set()
+        deadline = time.monotonic() + 60
+        while not {"obs", "act"} <= kinds and time.monotonic() < deadline:
+            line = cli.stdout.readline()
+            if not line:
+                break
+            kinds.add(json.loads(line).get("type", "?"))
+        assert {"obs", "act"} <= kinds and "?" not in kinds, kinds  # "?": undecodable
+        assert proc.poll() is None, (tmp_path / "up.log").read_text()[-3000:]
+    finally:
+        cli.kill()
+        cli.wait(10)
+        proc.send_signal(signal.SIGINT)
+        proc.wait(30)
+    assert_no_children(out, run)
 
 
 @pytest.mark.slow
@@ -208,7 +241,20 @@ def test_plan_splits_slots_and_passes_settings_as_mapf_variables(tmp_path: Path)
     for s in plan.services:
         assert s.env["MAPF_SERVICE_ID"] == s.id and s.env["MAPF_RUN"] == "my-run"
         assert s.env["MAPF_ZENOH__CONNECT"] == "tcp/127.0.0.1:7500"
+        assert s.env["MAPF_ZENOH__MODE"] == "peer"  # the default: direct links on loopback
+        assert json.loads(s.env["MAPF_ZENOH__LISTEN"]) == ["tcp/127.0.0.1:0"]
         assert json.loads(s.env["MAPF_PRESET_OVERRIDES"]) == {"lr": 0.002}
+
+
+def test_client_mode_sends_everything_through_the_router(tmp_path: Path) -> None:
+    from mapf.cli import build_parser
+    from mapf.commands.up_cmd import make_plan
+
+    args = build_parser().parse_args(
+        ["up", "--preset", "tiny", "--zenoh-mode", "client", "--out", str(tmp_path)]
+    )
+    for s in make_plan(args).services:
+        assert s.env["MAPF_ZENOH__MODE"] == "client" and "MAPF_ZENOH__LISTEN" not in s.env
 
 
 @pytest.mark.parametrize("argv, cpus", [
