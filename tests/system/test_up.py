@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import queue
 import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 import uuid
 from collections.abc import Callable
@@ -164,15 +167,21 @@ def test_zenoh_cli_on_the_router_sees_the_peer_services_traffic(tmp_path: Path) 
          "subscribe", "-k", f"mapf/{run}/env/**", "--decoder", "mapf"],
         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
     )
+    lines: queue.Queue[str] = queue.Queue()
+    stdout = cli.stdout
+    assert stdout is not None
+
+    def read() -> None:  # readline blocks: a CLI that prints nothing must not hang the test
+        for line in stdout:
+            lines.put(line)
+
+    threading.Thread(target=read, daemon=True).start()
     try:
-        assert cli.stdout is not None
         kinds: set[str] = set()
         deadline = time.monotonic() + 60
         while not {"obs", "act"} <= kinds and time.monotonic() < deadline:
-            line = cli.stdout.readline()
-            if not line:
-                break
-            kinds.add(json.loads(line).get("type", "?"))
+            with contextlib.suppress(queue.Empty):
+                kinds.add(json.loads(lines.get(timeout=1.0)).get("type", "?"))
         assert {"obs", "act"} <= kinds and "?" not in kinds, kinds  # "?": undecodable
         assert proc.poll() is None, (tmp_path / "up.log").read_text()[-3000:]
     finally:
