@@ -3,15 +3,17 @@
 from __future__ import annotations
 
 import os
+import queue
 import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import IO, Any, TypeVar
 
 import pytest
 import zenoh
@@ -24,6 +26,19 @@ from mapf.wire.session import BoundedSubscriber
 
 ROOT = Path(__file__).resolve().parents[2]
 T = TypeVar("T")
+
+
+def lines_of(stream: IO[str] | None) -> queue.Queue[str]:
+    """A queue fed with `stream`'s lines by a daemon thread: `get(timeout=…)` never hangs."""
+    assert stream is not None
+    lines: queue.Queue[str] = queue.Queue()
+
+    def read() -> None:
+        for line in stream:
+            lines.put(line)
+
+    threading.Thread(target=read, daemon=True).start()
+    return lines
 
 
 def wait_until(pred: Callable[[], T], timeout_s: float, what: str, step_s: float = 0.05) -> T:

@@ -7,12 +7,11 @@ import json
 import queue
 import subprocess
 import sys
-import threading
 import time
 import uuid
 from collections.abc import Callable
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 import zenoh
 
@@ -20,13 +19,9 @@ from mapf.wire.examples import HEADER, examples
 from mapf.wire.keys import Keys
 from mapf.wire.messages import MetricsMsg, WeightsMsg
 from mapf.wire.session import Publishers
+from tests.integration.services_helpers import lines_of
 
 ZENOH_CLI = Path(sys.executable).parent / "zenoh"
-
-
-def _reader(stream: IO[str], out: queue.Queue[str]) -> None:
-    for line in stream:
-        out.put(line)
 
 
 def _key_for(keys: Keys, kind: str) -> str:
@@ -48,11 +43,9 @@ def test_zenoh_cli_prints_one_json_line_per_message(
         "--cfg", "scouting/multicast/enabled:false",
         "subscribe", "-k", f"{keys.prefix}/**", "--decoder", "mapf",
     ]
-    lines: queue.Queue[str] = queue.Queue()
     with err_path.open("w") as err:
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=err, text=True)
-    assert proc.stdout is not None
-    threading.Thread(target=_reader, args=(proc.stdout, lines), daemon=True).start()
+    lines = lines_of(proc.stdout)
     pubs = Publishers(open_client())
     try:
         # The CLI takes a moment to start and subscribe: probe until it prints something.

@@ -10,7 +10,6 @@ import signal
 import socket
 import subprocess
 import sys
-import threading
 import time
 import uuid
 from collections.abc import Callable
@@ -20,6 +19,7 @@ import pytest
 import torch
 
 from mapf.wire.session import free_tcp_endpoint
+from tests.integration.services_helpers import lines_of
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -167,15 +167,7 @@ def test_zenoh_cli_on_the_router_sees_the_peer_services_traffic(tmp_path: Path) 
          "subscribe", "-k", f"mapf/{run}/env/**", "--decoder", "mapf"],
         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
     )
-    lines: queue.Queue[str] = queue.Queue()
-    stdout = cli.stdout
-    assert stdout is not None
-
-    def read() -> None:  # readline blocks: a CLI that prints nothing must not hang the test
-        for line in stdout:
-            lines.put(line)
-
-    threading.Thread(target=read, daemon=True).start()
+    lines = lines_of(cli.stdout)  # readline blocks: a silent CLI must fail, not hang
     try:
         kinds: set[str] = set()
         deadline = time.monotonic() + 60
