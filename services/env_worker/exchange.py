@@ -39,6 +39,8 @@ class Exchange:
     ) -> None:
         self.shell, self.env, self.acts = shell, env, acts
         self.directory, self.deadline_s = directory, deadline_s
+        self._warned: set[str] = set()  # workers whose first miss was logged
+
 
     def step(
         self, st: StepObs, names: list[str], owner: np.ndarray, slots: np.ndarray,
@@ -52,7 +54,21 @@ class Exchange:
         missing = sum(int(b.size) for b in expect.values())
         if missing:
             self.shell.counters.inc("missing_actions", missing)
+            self._warn(st, expect)
         return actions, missing
+
+    def _warn(self, st: StepObs, expect: dict[str, np.ndarray]) -> None:
+        """Log each worker's first miss (which one, when): a lost step is otherwise just a count."""
+        for worker, bodies in expect.items():
+            if worker in self._warned or len(self._warned) >= 10_000:
+                continue
+            self._warned.add(worker)
+            alive = "alive" if worker in self.directory.live() else "gone"
+            self.shell.log.warning(
+                "no actions from %s (%s) for %d bodies within %.1fs at episode %d step %d: "
+                "they stay; further misses only counted (missing_actions)",
+                worker, alive, bodies.size, self.deadline_s, st.episode, st.step,
+            )
 
     def finish(
         self, st: StepObs, names: list[str], owner: np.ndarray, slots: np.ndarray

@@ -89,3 +89,5 @@ def test_silent_and_dead_workers_never_stall_an_episode(
     assert later["workers"] == 1 and later["missing_actions"] == 0 and talker_bodies >= 1
     assert services.stop(proc, signal.SIGINT) == 0  # Ctrl-C: the same clean stop
     talker.close()
+    warned = [ln for ln in proc.output().splitlines() if "no actions from" in ln]
+    assert len(warned) == 1 and "silent" in warned[0], warned  # the first miss, once
