@@ -41,7 +41,6 @@ class Exchange:
         self.directory, self.deadline_s = directory, deadline_s
         self._warned: set[str] = set()  # workers whose first miss was logged
 
-
     def step(
         self, st: StepObs, names: list[str], owner: np.ndarray, slots: np.ndarray,
         active: np.ndarray,
