@@ -28,6 +28,18 @@ ROOT = Path(__file__).resolve().parents[2]
 T = TypeVar("T")
 
 
+ZENOH_CLI = Path(sys.executable).parent / "zenoh"  # zenoh-cli, a dependency of ours
+
+
+def zenoh_cli_subscribe(endpoint: str, key_expr: str) -> list[str]:
+    """The real `zenoh` CLI as a client of `endpoint`, printing `key_expr`'s messages as JSON."""
+    return [
+        str(ZENOH_CLI), "--mode", "client", "--connect", endpoint,
+        "--cfg", "scouting/multicast/enabled:false",
+        "subscribe", "-k", key_expr, "--decoder", "mapf",
+    ]
+
+
 def lines_of(stream: IO[str] | None) -> queue.Queue[str]:
     """A queue fed with `stream`'s lines by a daemon thread: `get(timeout=…)` never hangs."""
     assert stream is not None

@@ -6,7 +6,6 @@ import contextlib
 import json
 import queue
 import subprocess
-import sys
 import time
 import uuid
 from collections.abc import Callable
@@ -19,9 +18,7 @@ from mapf.wire.examples import HEADER, examples
 from mapf.wire.keys import Keys
 from mapf.wire.messages import MetricsMsg, WeightsMsg
 from mapf.wire.session import Publishers
-from tests.integration.services_helpers import lines_of
-
-ZENOH_CLI = Path(sys.executable).parent / "zenoh"
+from tests.integration.services_helpers import lines_of, zenoh_cli_subscribe
 
 
 def _key_for(keys: Keys, kind: str) -> str:
@@ -38,11 +35,7 @@ def test_zenoh_cli_prints_one_json_line_per_message(
     router_endpoint: str, open_client: Callable[[], zenoh.Session], keys: Keys
 ) -> None:
     err_path = Path(f"/tmp/wire_cli_{uuid.uuid4().hex[:8]}.err")
-    cmd = [
-        str(ZENOH_CLI), "--mode", "client", "--connect", router_endpoint,
-        "--cfg", "scouting/multicast/enabled:false",
-        "subscribe", "-k", f"{keys.prefix}/**", "--decoder", "mapf",
-    ]
+    cmd = zenoh_cli_subscribe(router_endpoint, f"{keys.prefix}/**")
     with err_path.open("w") as err:
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=err, text=True)
     lines = lines_of(proc.stdout)

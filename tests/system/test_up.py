@@ -19,7 +19,7 @@ import pytest
 import torch
 
 from mapf.wire.session import free_tcp_endpoint
-from tests.integration.services_helpers import lines_of
+from tests.integration.services_helpers import lines_of, zenoh_cli_subscribe
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -162,9 +162,7 @@ def test_zenoh_cli_on_the_router_sees_the_peer_services_traffic(tmp_path: Path) 
     out, run, listen = tmp_path / "run", run_id(), free_tcp_endpoint()
     proc = start_training(tmp_path, out, run, listen)
     cli = subprocess.Popen(
-        [str(Path(sys.executable).parent / "zenoh"), "--mode", "client", "--connect", listen,
-         "--cfg", "scouting/multicast/enabled:false",
-         "subscribe", "-k", f"mapf/{run}/env/**", "--decoder", "mapf"],
+        zenoh_cli_subscribe(listen, f"mapf/{run}/env/**"),
         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
     )
     lines = lines_of(cli.stdout)  # readline blocks: a silent CLI must fail, not hang
