@@ -124,6 +124,22 @@ def zenoh_mode_env(mode: str) -> dict[str, str]:
     raise ValueError(f"--zenoh-mode {mode!r}: choose peer or client")
 
 
+# Every zenoh runtime of a service on one thread: each message then wakes one zenoh thread
+# on each side instead of three (link reader, two rx workers; measured with /proc's
+# context-switch counts), which on 2 cores gave more env-steps/s (README "Assumptions").
+# Only for `mapf up`: its links are loopback, so a dead peer always closes its socket, and
+# the one thread never waits out a cut link's close (see ROUTER_RUNTIME).
+SERVICE_RUNTIME = (
+    "(app: (worker_threads: 1), acc: (handover: app), tx: (handover: app), "
+    "rx: (handover: app), net: (handover: app))"
+)
+
+
+def service_runtime_env() -> dict[str, str]:
+    """ZENOH_RUNTIME for the services `mapf up` starts, unless the user set one."""
+    return {} if "ZENOH_RUNTIME" in os.environ else {"ZENOH_RUNTIME": SERVICE_RUNTIME}
+
+
 def make_plan(args: argparse.Namespace) -> Plan:
     check_device(args.device)
     if args.agent_threads < 1:
@@ -146,6 +162,7 @@ def make_plan(args: argparse.Namespace) -> Plan:
         "MAPF_METRICS_INTERVAL_S": "1.0",
         "OMP_NUM_THREADS": "1",  # one torch thread per process (services' default) and BLAS
         **zenoh_mode_env(args.zenoh_mode),
+        **service_runtime_env(),
     }
 
     def spec(service: str, sid: str, **extra: str) -> ServiceSpec:

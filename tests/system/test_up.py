@@ -182,11 +182,27 @@ def test_zenoh_cli_on_the_router_sees_the_peer_services_traffic(tmp_path: Path) 
     assert_no_children(out, run)
 
 
+def zenoh_threads(pid: int) -> set[str]:
+    """Names of the process's zenoh runtime threads (app-0, rx-1, tx-0, …)."""
+    names = set()
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        with contextlib.suppress(OSError):
+            name = (task / "comm").read_text().strip()
+            if name.split("-")[0] in {"app", "acc", "tx", "rx", "net"}:
+                names.add(name)
+    return names
+
+
 @pytest.mark.slow
 def test_killing_mapf_up_leaves_no_orphans(tmp_path: Path) -> None:
     out, run = tmp_path / "run", run_id()
     proc = start_training(tmp_path, out, run)
     assert len(procs_of_run(run)) == 5
+    # Every service's zenoh runs on its app runtime (up_cmd.SERVICE_RUNTIME): one worker
+    # thread, plus tokio's blocking threads (app-1, …), which sit idle while it trains.
+    threads = {pid: zenoh_threads(pid) for pid in procs_of_run(run)}
+    assert all("app-0" in t and all(n.startswith("app-") for n in t) for t in threads.values()), (
+        threads)
     proc.kill()  # SIGKILL: no finally runs; the kernel's parent-death signal must do it
     proc.wait(10)
     wait_for(lambda: not procs_of_run(run), 15, f"the services of {run} to exit")
@@ -218,9 +234,13 @@ def test_a_taken_port_is_a_clear_error(tmp_path: Path) -> None:
     assert not (tmp_path / "run").exists()  # nothing was started
 
 
-def test_plan_splits_slots_and_passes_settings_as_mapf_variables(tmp_path: Path) -> None:
+def test_plan_splits_slots_and_passes_settings_as_mapf_variables(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     from mapf.cli import build_parser
-    from mapf.commands.up_cmd import make_plan
+    from mapf.commands.up_cmd import SERVICE_RUNTIME, make_plan
+
+    monkeypatch.delenv("ZENOH_RUNTIME", raising=False)
 
     args = build_parser().parse_args([
         "up", "--preset", "tiny", "--agent-workers", "3", "--agent-threads", "2",
@@ -243,6 +263,20 @@ def test_plan_splits_slots_and_passes_settings_as_mapf_variables(tmp_path: Path)
         assert s.env["MAPF_ZENOH__MODE"] == "peer"  # the default: direct links on loopback
         assert json.loads(s.env["MAPF_ZENOH__LISTEN"]) == ["tcp/127.0.0.1:0"]
         assert json.loads(s.env["MAPF_PRESET_OVERRIDES"]) == {"lr": 0.002}
+        assert s.env["ZENOH_RUNTIME"] == SERVICE_RUNTIME
+
+
+def test_a_users_zenoh_runtime_reaches_the_services_unchanged(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from mapf.cli import build_parser
+    from mapf.commands.launcher import child_environment
+    from mapf.commands.up_cmd import make_plan
+
+    monkeypatch.setenv("ZENOH_RUNTIME", "(rx: (worker_threads: 3))")
+    args = build_parser().parse_args(["up", "--preset", "tiny", "--out", str(tmp_path)])
+    for s in make_plan(args).services:
+        assert child_environment(s.env)["ZENOH_RUNTIME"] == "(rx: (worker_threads: 3))"
 
 
 def test_client_mode_sends_everything_through_the_router(tmp_path: Path) -> None:
