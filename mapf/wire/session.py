@@ -101,8 +101,8 @@ class Router:
         # link died (no FIN) blocks one ~10 s: two workers behind one cut link froze the whole
         # router, which then expired every session (measured, tests/system/test_multihost.py).
         # Read by zenoh when the process opens its first session; then taken out again, so
-        # the services `mapf up` starts keep zenoh's defaults: 8 threads in each of them cost
-        # ~8% env-steps/s on 2 cores (more threads, more wake-ups; bench/e2e.py).
+        # the services `mapf up` starts do not inherit it: 8 threads in each of them cost
+        # ~8% env-steps/s on 2 cores (more threads, more wake-ups; up_cmd.SERVICE_RUNTIME).
         user_set = "ZENOH_RUNTIME" in os.environ
         os.environ.setdefault("ZENOH_RUNTIME", ROUTER_RUNTIME)
         try:
