@@ -24,7 +24,7 @@ from mapf.commands.train_cmd import apply_overrides, check_device
 from mapf.learn.presets import TrainConfig, get_preset
 from mapf.rundir import RunDir
 from mapf.wire.keys import AGENT_WORKER, ENV_WORKER, REPLAY, TARGET_AVERAGER, Keys, sanitize_id
-from mapf.wire.session import Router, SessionError, open_session
+from mapf.wire.session import SERVICE_RUNTIME, Router, SessionError, open_session
 from mapf.wire.settings import DEFAULT_ROUTER, ZenohSettings
 
 TEAM = "0"
@@ -124,19 +124,12 @@ def zenoh_mode_env(mode: str) -> dict[str, str]:
     raise ValueError(f"--zenoh-mode {mode!r}: choose peer or client")
 
 
-# Every zenoh runtime of a service on one thread: each message then wakes one zenoh thread
-# on each side instead of three (link reader, two rx workers; measured with /proc's
-# context-switch counts), which on 2 cores gave more env-steps/s (README "Assumptions").
-# Only for `mapf up`: its links are loopback, so a dead peer always closes its socket, and
-# the one thread never waits out a cut link's close (see ROUTER_RUNTIME).
-SERVICE_RUNTIME = (
-    "(app: (worker_threads: 1), acc: (handover: app), tx: (handover: app), "
-    "rx: (handover: app), net: (handover: app))"
-)
-
-
 def service_runtime_env() -> dict[str, str]:
-    """ZENOH_RUNTIME for the services `mapf up` starts, unless the user set one."""
+    """ZENOH_RUNTIME for the services `mapf up` starts, unless the user set one.
+
+    Only for `mapf up`: its links are loopback, so a dead peer always closes its socket, and
+    the one thread never waits out a cut link's close (see ROUTER_RUNTIME).
+    """
     return {} if "ZENOH_RUNTIME" in os.environ else {"ZENOH_RUNTIME": SERVICE_RUNTIME}
 
 

@@ -85,6 +85,13 @@ def free_tcp_endpoint(host: str = "127.0.0.1") -> str:
 
 
 ROUTER_RUNTIME = "(rx: (worker_threads: 8))"
+# Every zenoh runtime of a service on one thread: each message then wakes one zenoh thread
+# on each side instead of three (link reader, two rx workers; measured with /proc's
+# context-switch counts), which on 2 cores gave more env-steps/s (README "Assumptions").
+SERVICE_RUNTIME = (
+    "(app: (worker_threads: 1), acc: (handover: app), tx: (handover: app), "
+    "rx: (handover: app), net: (handover: app))"
+)
 
 
 class Router:
@@ -102,7 +109,7 @@ class Router:
         # router, which then expired every session (measured, tests/system/test_multihost.py).
         # Read by zenoh when the process opens its first session; then taken out again, so
         # the services `mapf up` starts do not inherit it: 8 threads in each of them cost
-        # ~8% env-steps/s on 2 cores (more threads, more wake-ups; up_cmd.SERVICE_RUNTIME).
+        # ~8% env-steps/s on 2 cores (more threads, more wake-ups; SERVICE_RUNTIME).
         user_set = "ZENOH_RUNTIME" in os.environ
         os.environ.setdefault("ZENOH_RUNTIME", ROUTER_RUNTIME)
         try:

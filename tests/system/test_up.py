@@ -198,7 +198,7 @@ def test_killing_mapf_up_leaves_no_orphans(tmp_path: Path) -> None:
     out, run = tmp_path / "run", run_id()
     proc = start_training(tmp_path, out, run)
     assert len(procs_of_run(run)) == 5
-    # Every service's zenoh runs on its app runtime (up_cmd.SERVICE_RUNTIME): one worker
+    # Every service's zenoh runs on its app runtime (mapf.wire.session.SERVICE_RUNTIME): one worker
     # thread, plus tokio's blocking threads (app-1, …), which sit idle while it trains.
     threads = {pid: zenoh_threads(pid) for pid in procs_of_run(run)}
     assert all("app-0" in t and all(n.startswith("app-") for n in t) for t in threads.values()), (
@@ -238,7 +238,8 @@ def test_plan_splits_slots_and_passes_settings_as_mapf_variables(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     from mapf.cli import build_parser
-    from mapf.commands.up_cmd import SERVICE_RUNTIME, make_plan
+    from mapf.commands.up_cmd import make_plan
+    from mapf.wire.session import SERVICE_RUNTIME
 
     monkeypatch.delenv("ZENOH_RUNTIME", raising=False)
 
