@@ -359,11 +359,21 @@ def undeclare_all(*objs: Any) -> None:
             log.exception("undeclare of %r failed", o)
 
 
-def wait_matching(pub: zenoh.Publisher, timeout_s: float) -> bool:
-    """Wait until some subscriber matches `pub`: puts sent before that reach nobody."""
+MATCH_SETTLE_S = 0.5
+
+
+def wait_matching(pub: zenoh.Publisher, timeout_s: float, settle_s: float = MATCH_SETTLE_S
+                  ) -> bool:
+    """Wait until some subscriber matches `pub`: puts sent before that reach nobody.
+
+    Then `settle_s` more: through a router, puts sent right after the match turned true were
+    sometimes never delivered (2 of 20 runs of tests/integration/test_wire_zenoh.py on 2 busy
+    cores, with the router and both clients in one process; none of 20 with 0.5 s).
+    """
     deadline = time.monotonic() + timeout_s
     while not pub.matching_status:
         if time.monotonic() >= deadline:
             return False
         time.sleep(0.01)
+    time.sleep(settle_s)
     return True
