@@ -49,6 +49,10 @@ class Message(WireModel):
     VERSIONS: ClassVar[tuple[int, ...]] = (1,)
     MAX_BYTES: ClassVar[int] = 1 * MiB
     BLOCK: ClassVar[bool] = False  # publish with CongestionControl.BLOCK (large payloads)
+    # Lockstep traffic, published at a higher zenoh priority: a DROP put queued behind a
+    # large BLOCK one (weights, θ⁻) waits 1 ms for room and is then dropped, costing the
+    # env a whole action deadline. Each priority has its own queue on every hop.
+    URGENT: ClassVar[bool] = False
 
     v: int = 1
     producer: Id
@@ -70,6 +74,7 @@ class ObsMsg(Message):
     """
 
     KIND: ClassVar[str] = "obs"
+    URGENT: ClassVar[bool] = True
     MAX_BYTES: ClassVar[int] = 64 * MiB
 
     run: Id
@@ -105,6 +110,7 @@ class ActMsg(Message):
     """agent worker → env: the actions of its bodies for one step."""
 
     KIND: ClassVar[str] = "act"
+    URGENT: ClassVar[bool] = True
 
     env: Id
     episode: Count
@@ -253,6 +259,7 @@ class CtlMsg(Message):
     """operator → all services of a run."""
 
     KIND: ClassVar[str] = "ctl"
+    URGENT: ClassVar[bool] = True
 
     verb: Literal["stop", "checkpoint"]
     reason: Text = ""

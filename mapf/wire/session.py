@@ -317,30 +317,34 @@ def query(
 
 
 class Publishers:
-    """Publishers declared once per (key, congestion control) and reused (zenoh #1518)."""
+    """Publishers declared once per (key, congestion control, priority), reused (zenoh #1518)."""
 
     def __init__(self, session: zenoh.Session) -> None:
         self.session = session
-        self._pubs: dict[tuple[str, bool], zenoh.Publisher] = {}
+        self._pubs: dict[tuple[str, bool, bool], zenoh.Publisher] = {}
         self._lock = threading.Lock()
 
-    def get(self, key: str, block: bool = False) -> zenoh.Publisher:
-        """BLOCK for large payloads: with DROP a large put can vanish silently (zenoh #2258)."""
+    def get(self, key: str, block: bool = False, urgent: bool = False) -> zenoh.Publisher:
+        """BLOCK for large payloads: with DROP a large put can vanish silently (zenoh #2258).
+
+        `urgent` puts go at INTERACTIVE_HIGH, in a queue of their own ahead of the bulk data.
+        """
         with self._lock:
-            pub = self._pubs.get((key, block))
+            pub = self._pubs.get((key, block, urgent))
             if pub is None:
                 cc = zenoh.CongestionControl.BLOCK if block else zenoh.CongestionControl.DROP
-                pub = self.session.declare_publisher(key, congestion_control=cc)
-                self._pubs[(key, block)] = pub
+                prio = zenoh.Priority.INTERACTIVE_HIGH if urgent else zenoh.Priority.DATA
+                pub = self.session.declare_publisher(key, congestion_control=cc, priority=prio)
+                self._pubs[(key, block, urgent)] = pub
             return pub
 
     def put(self, key: str, payload: bytes, block: bool = False) -> None:
         self.get(key, block).put(payload)
 
     def publish(self, key: str, msg: Message) -> int:
-        """Encode and put `msg` (BLOCK if its kind is large); returns the payload size."""
+        """Encode and put `msg` with its kind's congestion control and priority; its size."""
         data = encode(msg)
-        self.get(key, msg.BLOCK).put(data)
+        self.get(key, msg.BLOCK, msg.URGENT).put(data)
         return len(data)
 
     def close(self) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import threading
 import time
 from collections.abc import Callable
@@ -14,7 +15,15 @@ from mapf.wire.codec import Rejections, decode, encode
 from mapf.wire.examples import HEADER, transitions, weights
 from mapf.wire.keys import AGENT_WORKER, Keys
 from mapf.wire.liveliness import LivelinessWatcher, alive_now, declare_alive
-from mapf.wire.messages import CtlMsg, SampleReply, TransitionsMsg, WeightsMsg, WireSpec
+from mapf.wire.messages import (
+    ActMsg,
+    CtlMsg,
+    ObsMsg,
+    SampleReply,
+    TransitionsMsg,
+    WeightsMsg,
+    WireSpec,
+)
 from mapf.wire.seq import SeqTracker, Stamp
 from mapf.wire.session import (
     BoundedSubscriber,
@@ -28,6 +37,7 @@ from mapf.wire.session import (
     wait_matching,
 )
 from mapf.wire.settings import ZenohSettings
+from tests.integration.services_helpers import wait_until
 
 Open = Callable[[], zenoh.Session]
 
@@ -188,3 +198,51 @@ def test_open_session_gives_up_with_a_clear_error() -> None:
     ep = free_tcp_endpoint()
     with pytest.raises(SessionError, match="zenoh.open failed"):
         open_session(ZenohSettings(mode="client", connect=[ep]), timeout_s=0.3)
+
+
+def _congested_client(endpoint: str) -> zenoh.Session:
+    """A client whose data queue is one batch that drops at once: congestion made likely."""
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"client"')
+    conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    conf.insert_json5("transport/link/tx/queue/size/data", "1")
+    conf.insert_json5("transport/link/tx/queue/congestion_control/drop/wait_before_drop", "1")
+    return open_session(conf, timeout_s=5)
+
+
+def test_urgent_puts_never_queue_behind_a_large_block_put(
+    router_endpoint: str, open_client: Open, keys: Keys
+) -> None:
+    """Obs/act (URGENT) after weights (BLOCK): the CI lost an act this way over TLS."""
+    assert ObsMsg.URGENT and ActMsg.URGENT and not WeightsMsg.URGENT and WeightsMsg.BLOCK
+    a, b = _congested_client(router_endpoint), open_client()
+    big, data, urgent = keys.weights("0", "w1"), keys.act("e1", "w1"), keys.act("e2", "w1")
+    subs = {k: BoundedSubscriber(b, k, maxsize=100_000) for k in (big, data, urgent)}
+    pubs = Publishers(a)
+    try:
+        for k, block, fast in ((big, True, False), (data, False, False), (urgent, False, True)):
+            assert wait_matching(pubs.get(k, block, fast), 5)
+        lost = {data: 0, urgent: 0}
+        # The default-priority puts are the control: they show the queue was congested.
+        # Their loss is likely, not certain, so up to 3 tries; urgent ones must never go.
+        for attempt in range(1, 4):
+            for _ in range(100):
+                pubs.get(big, block=True).put(bytes(1 << 20))
+                for _ in range(10):
+                    pubs.get(data).put(b"d" * 200)
+                    pubs.get(urgent, urgent=True).put(b"u" * 200)
+            wait_until(lambda n=100 * attempt: subs[big].received >= n, 20, "the large puts")
+            time.sleep(0.5)
+            got = {k: len(subs[k].drain()) for k in (data, urgent)}
+            subs[big].drain()
+            for k in lost:
+                lost[k] += 1000 - got[k]
+            if lost[data]:
+                break
+        assert lost[urgent] == 0, lost
+        assert lost[data] > 0, "no default-priority put was lost: the queue never congested"
+    finally:
+        pubs.close()
+        for s in subs.values():
+            s.close()
+        a.close()
