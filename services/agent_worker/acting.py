@@ -20,6 +20,19 @@ class EnvState:
     episode: int = -1
     step: int = -1
     pending: PendingTransitions = field(default_factory=PendingTransitions)
+    unsent: list[PackedArrays] = field(default_factory=list)  # finished, not yet pushed
+    unsent_from: ObsMsg | None = None  # the newest message `unsent` holds transitions of
+
+
+def take_unsent(state: EnvState) -> PackedArrays | None:
+    """The finished transitions held for the replay as one batch, in order; emptied."""
+    batches, state.unsent = state.unsent, []
+    if len(batches) <= 1:
+        return batches[0] if batches else None
+    names = PackedArrays.model_fields
+    return PackedArrays.trusted(
+        **{k: np.concatenate([getattr(b, k) for b in batches]) for k in names}
+    )
 
 
 def _by_body(rows: np.ndarray, body_ids: np.ndarray, size: int) -> np.ndarray:

@@ -14,14 +14,13 @@ from mapf.wire.arrays import crc32
 from mapf.wire.messages import (
     ActMsg,
     ObsMsg,
-    PackedArrays,
     TargetMsg,
     TransitionsMsg,
     WeightsMsg,
     WireSpec,
 )
 from mapf.wire.session import query
-from services.agent_worker.acting import EnvState, act, complete, hold
+from services.agent_worker.acting import EnvState, act, complete, hold, take_unsent
 from services.agent_worker.settings import AgentSettings
 from services.agent_worker.training import Trainer
 from services.common import SLOTS, Shell
@@ -70,6 +69,8 @@ class AgentWorker:
                 if msg is not None:
                     self.observe(r.key, msg)
             self.trainer.poll()
+        for state in self.envs.values():  # a clean stop loses no finished transition
+            self.push(state)
         return 0
 
     # ---- θ⁻ ----------------------------------------------------------------------------------
@@ -128,7 +129,10 @@ class AgentWorker:
         if discarded:
             self.shell.counters.inc("transitions_discarded", discarded)
         if batch is not None:
-            self.push(msg, batch)
+            state.unsent.append(batch)
+            state.unsent_from = msg
+        if len(state.unsent) >= self.s.push_every or msg.episode_done:
+            self.push(state)
         hold(state, msg, decision)
         if msg.episode_done:
             del self.envs[msg.env]
@@ -136,7 +140,11 @@ class AgentWorker:
         self.publish_weights(msg.global_step)
         return None
 
-    def push(self, msg: ObsMsg, batch: PackedArrays) -> None:
+    def push(self, state: EnvState) -> None:
+        """One TransitionsMsg with every finished transition `state` holds (none: nothing)."""
+        msg, batch = state.unsent_from, take_unsent(state)
+        if msg is None or batch is None:
+            return
         out = TransitionsMsg.trusted(
             **self.shell.stamp(self.insert_key), team=self.s.team, env=msg.env,
             episode=msg.episode, step=msg.step, global_step=msg.global_step,

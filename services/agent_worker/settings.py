@@ -18,6 +18,9 @@ class AgentSettings(TorchSettings):
     # Updates' worth of transitions one sample query fetches: every query costs a get, a
     # reply and their wake-ups in two processes, more than the bytes (README "Assumptions").
     batches_per_query: int = Field(8, ge=1, le=64)
+    # Env steps of finished transitions per TransitionsMsg (and at every episode end): each
+    # message costs a put, a wake-up and a decode in the replay, more than its bytes.
+    push_every: int = Field(4, ge=1, le=1000)
     not_yet_backoff_s: float = Field(0.2, ge=0)
     obs_queue: int = Field(256, ge=1)
 

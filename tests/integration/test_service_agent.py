@@ -90,7 +90,10 @@ def test_act_push_train_and_rounds(
     theta = (init_flat(SPEC, 0).numpy() + 0.01).astype(np.float32)
     averager = Serving(s, keys.target("0"), lambda q: encode(target(theta, 3)))
     env = FakeEnv(s, keys)
-    services.start("agent_worker", "aw", slots=2, preset_overrides=json.dumps({"target_every": 5}))
+    services.start(
+        "agent_worker", "aw", slots=2, push_every=1,
+        preset_overrides=json.dumps({"target_every": 5}),
+    )
     monitor.wait_alive(AGENT_WORKER, "aw")
     (info,) = query(s, keys.metrics(AGENT_WORKER, "aw"), timeout_s=5)  # how the env asks
     assert decode(MetricsMsg, info.payload).counters["slots"] == 2
@@ -148,3 +151,31 @@ def test_act_push_train_and_rounds(
     assert env.acts.get(timeout=0.5) is None  # nothing to do after the episode's end
     for x in (replay, averager):
         x.close()
+
+
+def test_transitions_go_every_few_steps_and_at_the_episode_end(
+    services: Services, monitor: Monitor, open_client: Open, keys: Keys
+) -> None:
+    """MAPF_PUSH_EVERY=3: steps 1–3 in one message, in order; the end flushes 4–5 early."""
+    s = open_client()
+    env = FakeEnv(s, keys)
+    services.start("agent_worker", "aw", slots=2, push_every=3, target_wait_s=0)
+    monitor.wait_alive(AGENT_WORKER, "aw")
+    sent = [env.send(0, 0, [0, 1], [0, 1], [False, False])]
+    for step in range(1, 5):
+        env.act()
+        sent.append(env.send(step, step, [0, 1], [0, 1], [False, False]))
+        if step < 3:
+            assert env.inserts.get(timeout=0.5) is None, f"pushed early at step {step}"
+    first = env.transitions()
+    assert (first.step, len(first.batch)) == (3, 6)
+    want = np.concatenate([m.obs for m in sent[:3]])
+    assert np.array_equal(first.batch.spatial, want)
+    assert np.array_equal(first.batch.next_spatial, np.concatenate([m.obs for m in sent[1:4]]))
+    env.act()
+    last = env.send(5, 5, [0, 1], [0, 1], [True, True], [10.0, 10.0], final=True)
+    second = env.transitions()
+    assert (second.step, len(second.batch)) == (5, 4)
+    assert np.array_equal(second.batch.next_spatial[2:], last.obs)
+    assert second.batch.dones.tolist() == [False, False, True, True]
+    monitor.wait_counter(AGENT_WORKER, "aw", "transitions_pushed", 10)
