@@ -159,7 +159,7 @@ def test_transitions_go_every_few_steps_and_at_the_episode_end(
     """MAPF_PUSH_EVERY=3: steps 1–3 in one message, in order; the end flushes 4–5 early."""
     s = open_client()
     env = FakeEnv(s, keys)
-    services.start("agent_worker", "aw", slots=2, push_every=3, target_wait_s=0)
+    proc = services.start("agent_worker", "aw", slots=2, push_every=3, target_wait_s=0)
     monitor.wait_alive(AGENT_WORKER, "aw")
     sent = [env.send(0, 0, [0, 1], [0, 1], [False, False])]
     for step in range(1, 5):
@@ -179,3 +179,13 @@ def test_transitions_go_every_few_steps_and_at_the_episode_end(
     assert np.array_equal(second.batch.next_spatial[2:], last.obs)
     assert second.batch.dones.tolist() == [False, False, True, True]
     monitor.wait_counter(AGENT_WORKER, "aw", "transitions_pushed", 10)
+    # A clean stop sends what is held: a new episode's step 0 → 1 transitions.
+    new = env.send(0, 6, [0, 1], [0, 1], [False, False])
+    env.act()
+    env.send(1, 7, [0, 1], [0, 1], [False, False])
+    env.act()
+    assert env.inserts.get(timeout=0.5) is None
+    assert services.stop(proc) == 0
+    held = env.transitions()
+    assert (held.step, len(held.batch)) == (1, 2)
+    assert np.array_equal(held.batch.spatial, new.obs)
