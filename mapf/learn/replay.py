@@ -17,6 +17,13 @@ from mapf.learn.inputs import pack_spatial, packed_nbytes, unpack_spatial
 _FORMAT = "mapf-replay-v1"
 
 
+def _concat_fields(cls: type, batches: Sequence[Any]) -> dict[str, np.ndarray]:
+    """Each dataclass field of `batches`, concatenated in order (for `cls(**…)`)."""
+    if not batches:
+        raise ValueError(f"{cls.__name__}.concat: no batches")
+    return {f.name: np.concatenate([getattr(b, f.name) for b in batches]) for f in fields(cls)}
+
+
 @dataclass
 class TransitionBatch:
     """n transitions (s, a, r, s′, done); spatial arrays are bool (n, *spatial_shape)."""
@@ -35,11 +42,7 @@ class TransitionBatch:
     @staticmethod
     def concat(batches: Sequence[TransitionBatch]) -> TransitionBatch:
         """One batch holding `batches` in order."""
-        if not batches:
-            raise ValueError("TransitionBatch.concat: no batches")
-        names = [f.name for f in fields(TransitionBatch)]
-        cat = {k: np.concatenate([getattr(b, k) for b in batches]) for k in names}
-        return TransitionBatch(**cat)
+        return TransitionBatch(**_concat_fields(TransitionBatch, batches))
 
     def pack(self) -> PackedBatch:
         """The same transitions with s and s′ bit-packed."""
@@ -68,6 +71,11 @@ class PackedBatch:
 
     def __len__(self) -> int:
         return int(self.actions.shape[0])
+
+    @staticmethod
+    def concat(batches: Sequence[PackedBatch]) -> PackedBatch:
+        """One batch holding `batches` in order."""
+        return PackedBatch(**_concat_fields(PackedBatch, batches))
 
     def split(self, parts: int) -> list[PackedBatch]:
         """`parts` consecutive batches of equal size (views, no copy); len must divide evenly."""

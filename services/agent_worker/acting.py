@@ -8,7 +8,7 @@ import numpy as np
 
 from mapf.learn.acting import PendingTransitions, isin_ids
 from mapf.learn.inputs import unpack_spatial
-from mapf.learn.replay import TransitionBatch
+from mapf.learn.replay import PackedBatch, TransitionBatch
 from mapf.learn.team import SlotTeam
 from mapf.wire.messages import ObsMsg, PackedArrays
 
@@ -29,10 +29,7 @@ def take_unsent(state: EnvState) -> PackedArrays | None:
     batches, state.unsent = state.unsent, []
     if len(batches) <= 1:
         return batches[0] if batches else None
-    names = PackedArrays.model_fields
-    return PackedArrays.trusted(
-        **{k: np.concatenate([getattr(b, k) for b in batches]) for k in names}
-    )
+    return PackedArrays.of(PackedBatch.concat([b.packed() for b in batches]))
 
 
 def _by_body(rows: np.ndarray, body_ids: np.ndarray, size: int) -> np.ndarray:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import threading
 import time
 from collections.abc import Callable
@@ -36,7 +35,7 @@ from mapf.wire.session import (
     query,
     wait_matching,
 )
-from mapf.wire.settings import ZenohSettings
+from mapf.wire.settings import ZenohSettings, zenoh_config
 from tests.integration.services_helpers import wait_until
 
 Open = Callable[[], zenoh.Session]
@@ -202,9 +201,7 @@ def test_open_session_gives_up_with_a_clear_error() -> None:
 
 def _congested_client(endpoint: str) -> zenoh.Session:
     """A client whose data queue is one batch that drops at once: congestion made likely."""
-    conf = zenoh.Config()
-    conf.insert_json5("mode", '"client"')
-    conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    conf = zenoh_config(ZenohSettings(mode="client", connect=[endpoint]))
     conf.insert_json5("transport/link/tx/queue/size/data", "1")
     conf.insert_json5("transport/link/tx/queue/congestion_control/drop/wait_before_drop", "1")
     return open_session(conf, timeout_s=5)
