@@ -19,9 +19,15 @@ class EnvState:
 
     episode: int = -1
     step: int = -1
+    epoch: int = -1  # the env process's (a restarted env counts its episodes from 0 again)
     pending: PendingTransitions = field(default_factory=PendingTransitions)
     unsent: list[PackedArrays] = field(default_factory=list)  # finished, not yet pushed
     unsent_from: ObsMsg | None = None  # the newest message `unsent` holds transitions of
+    answered: tuple[np.ndarray, np.ndarray] | None = None  # (bodies, actions) sent at `step`
+
+    def repeats(self, msg: ObsMsg) -> bool:
+        """`msg` is the step this worker already acted on: the env sent it again."""
+        return (msg.epoch, msg.episode, msg.step) == (self.epoch, self.episode, self.step)
 
 
 def take_unsent(state: EnvState) -> PackedArrays | None:
@@ -95,7 +101,7 @@ def act(msg: ObsMsg, team: SlotTeam, rng: np.random.Generator) -> Decision:
 
 def hold(state: EnvState, msg: ObsMsg, decision: Decision) -> None:
     """Keep (s, a) for the next step to complete; call after `complete` for the same msg."""
-    state.episode, state.step = msg.episode, msg.step
+    state.episode, state.step, state.epoch = msg.episode, msg.step, msg.epoch
     if decision.bodies.size == 0:
         state.pending.clear()
     else:

@@ -49,7 +49,7 @@ class AgentWorker:
         self.obs = shell.subscribe("obs", k.obs_for_worker(shell.id), s.obs_queue)
         self.targets = shell.subscribe("target", k.target(s.team), maxsize=32)
         shell.counters.zero(
-            "acts_sent", "transitions_pushed", "transitions_discarded", "updates",
+            "acts_sent", "obs_repeated", "transitions_pushed", "transitions_discarded", "updates",
             "updates_skipped", "sample_no_reply", "weights_sent", "targets_applied",
         )
         shell.add_gauges(lambda: {
@@ -119,12 +119,19 @@ class AgentWorker:
             return self.shell.reject(key, "bad_slot", f"slot {int(msg.slots.max())}")
         if tuple(msg.spatial_shape) != self.spatial_shape:
             return self.shell.reject(key, "wrong_shape", f"spatial {list(msg.spatial_shape)}")
+        state = self.envs.setdefault(msg.env, EnvState())
+        if state.repeats(msg):  # its answer was lost or late: the same actions again, nothing new
+            self.shell.counters.inc("obs_repeated")
+            if state.answered is not None:
+                self.reply(msg, *state.answered)
+            return None
         # Actions first: the env (and every other worker) waits for them; the transitions
         # can go to the replay a moment later.
         decision = act(msg, self.team, self.rng)
+        state.answered = None
         if decision.bodies.size:
             self.reply(msg, decision.bodies, decision.actions)
-        state = self.envs.setdefault(msg.env, EnvState())
+            state.answered = (decision.bodies, decision.actions)
         batch, discarded = complete(state, msg)
         if discarded:
             self.shell.counters.inc("transitions_discarded", discarded)

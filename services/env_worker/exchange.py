@@ -30,16 +30,38 @@ class StepObs:
     reported: np.ndarray  # bool: bodies in the messages (those that acted last step)
 
 
+class ResendTimer:
+    """When to send a late worker its obs again: a lost obs or act costs this, not the deadline.
+
+    The first resend comes after `floor_s`, or 4× the recent time a step's actions took if
+    that is longer (a big team's update can hold its actions back without anything lost);
+    each later one after twice the previous wait.
+    """
+
+    def __init__(self, floor_s: float) -> None:
+        self.floor_s = floor_s
+        self.typical_s = 0.0  # moving average over steps whose actions all came, none resent
+
+    def first_s(self) -> float:
+        return max(self.floor_s, 4.0 * self.typical_s)
+
+    def took(self, seconds: float) -> None:
+        self.typical_s += 0.05 * (seconds - self.typical_s)
+
+
 class Exchange:
     """Publishes observations and gathers actions; a dead or silent worker's bodies STAY."""
 
     def __init__(
         self, shell: Shell, env: str, acts: BoundedSubscriber, directory: WorkerDirectory,
-        deadline_s: float,
+        deadline_s: float, resend_after_s: float,
     ) -> None:
         self.shell, self.env, self.acts = shell, env, acts
         self.directory, self.deadline_s = directory, deadline_s
+        self.resend = ResendTimer(resend_after_s)
         self._warned: set[str] = set()  # workers whose first miss was logged
+        self._sent: dict[str, tuple[str, ObsMsg]] = {}  # this step's obs, by worker
+        self._owed: set[str] = set()  # workers asked for actions this step
 
     def step(
         self, st: StepObs, names: list[str], owner: np.ndarray, slots: np.ndarray,
@@ -47,6 +69,7 @@ class Exchange:
     ) -> tuple[np.ndarray | None, int]:
         """(actions for every body, how many were missing); actions None if stopping."""
         expect = self._publish(st, names, owner, slots, final=False, active=active)
+        self._owed = set(expect)
         actions = np.full(owner.shape[0], STAY, dtype=np.int64)
         if not self._gather(st, expect, actions):
             return None, 0
@@ -87,6 +110,7 @@ class Exchange:
     ) -> dict[str, np.ndarray]:
         """Send each worker its reported bodies; {worker: bodies it must act for}."""
         expect: dict[str, np.ndarray] = {}
+        self._sent.clear()
         for i, worker in enumerate(names):
             bodies = np.flatnonzero(st.reported & (owner == i))
             if bodies.size == 0:
@@ -103,6 +127,7 @@ class Exchange:
             )
             self.shell.publish(key, msg)
             self.shell.counters.inc("obs_sent")
+            self._sent[worker] = (key, msg)
             if active is not None and active[bodies].any():
                 expect[worker] = bodies[active[bodies]]
         return expect
@@ -110,9 +135,14 @@ class Exchange:
     def _gather(self, st: StepObs, expect: dict[str, np.ndarray], actions: np.ndarray) -> bool:
         """Fill `actions` from ActMsgs until all came, the deadline, or every sender is dead.
 
-        Entries of `expect` are removed as they arrive; False if a stop interrupted.
+        Entries of `expect` are removed as they arrive; False if a stop interrupted. A worker
+        still owing actions when the resend timer fires gets its obs again (zenoh drops a put
+        rather than wait on a full queue, and delivery is only hop by hop).
         """
-        deadline = time.monotonic() + self.deadline_s
+        start = time.monotonic()
+        deadline = start + self.deadline_s
+        gap = self.resend.first_s()
+        resend_at, resent = start + gap, False
         while expect:
             for r in self.acts.drain():
                 msg = self.shell.decode(ActMsg, r)
@@ -124,11 +154,27 @@ class Exchange:
             if not any(w in live for w in expect):
                 self.shell.counters.inc("steps_without_live_workers")
                 break
-            left = deadline - time.monotonic()
+            now = time.monotonic()
+            if now >= resend_at:
+                self._resend([w for w in expect if w in live])
+                gap *= 2.0
+                resend_at, resent = now + gap, True
+            left = deadline - now
             if left <= 0 or self.shell.stopping:
                 break
-            self.shell.wait(min(left, 0.05))
+            self.shell.wait(min(left, resend_at - now, 0.05))
+        if not expect and not resent:
+            # Only steps with no resend: a resend's wait in the average would lengthen the
+            # next wait, and so on without end while messages keep being lost.
+            self.resend.took(time.monotonic() - start)
         return not self.shell.stopping
+
+    def _resend(self, workers: list[str]) -> None:
+        """This step's obs again, freshly stamped: an agent worker answers a repeat at once."""
+        for worker in workers:
+            key, msg = self._sent[worker]
+            self.shell.publish(key, msg.model_copy(update=dict(self.shell.stamp(key))))
+            self.shell.counters.inc("obs_resent")
 
     def _take(
         self, key: str, msg: ActMsg, st: StepObs, expect: dict[str, np.ndarray],
@@ -140,6 +186,9 @@ class Exchange:
             self.shell.counters.inc("stale_acts")
             return
         want = expect.get(worker or "")
+        if want is None and worker in self._owed:  # the answer to a resent obs, or its twin
+            self.shell.counters.inc("duplicate_acts")
+            return
         if want is None or not isin_ids(msg.body_ids, want).all():
             self.shell.reject(key, "unexpected_bodies", f"step {msg.step}")
             return

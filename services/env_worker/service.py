@@ -34,12 +34,15 @@ class EnvWorker:
         )
         shell.on_close(self.directory)
         acts = shell.subscribe("act", shell.keys.act_for_env(self.env_id), s.act_queue)
-        self.exchange = Exchange(shell, self.env_id, acts, self.directory, s.action_deadline_s)
+        self.exchange = Exchange(
+            shell, self.env_id, acts, self.directory, s.action_deadline_s, s.resend_after_s
+        )
         self.episode = 0
         self.global_step = 0
         shell.counters.zero(
             "episodes", "env_steps", "obs_sent", "acts_received", "missing_actions",
-            "stale_acts", "waits_for_workers", "steps_without_live_workers",
+            "stale_acts", "waits_for_workers", "steps_without_live_workers", "obs_resent",
+            "duplicate_acts",
         )
         shell.add_gauges(lambda: {
             "episode": self.episode, "global_step": self.global_step,

@@ -13,6 +13,7 @@ class EnvSettings(PresetSettings):
 
     env_id: Id | None = None  # default: the service id (hostname-pid)
     action_deadline_s: float = Field(1.0, gt=0)  # missing actions after this count as STAY
+    resend_after_s: float = Field(0.2, gt=0)  # first resend of a late worker's obs (at least)
     max_episodes: int = Field(0, ge=0)  # 0: until stopped
     minutes: float = Field(0.0, ge=0)  # 0: until stopped
     seed: int | None = None  # default: preset seed + crc32(env id)

@@ -50,9 +50,11 @@ class FakeAgent:
     """Looks like an agent worker to an env: token, slot count on GET metrics, acts by policy."""
 
     def __init__(
-        self, session: zenoh.Session, keys: Keys, name: str, slots: int, policy: Policy
+        self, session: zenoh.Session, keys: Keys, name: str, slots: int, policy: Policy,
+        copies: int = 1,
     ) -> None:
         self.keys, self.name, self.slots, self.policy = keys, name, slots, policy
+        self.copies = copies  # each answer sent this many times
         self.stamper = Stamper(name)
         self.pubs = Publishers(session)
         self.obs: list[ObsMsg] = []
@@ -82,10 +84,11 @@ class FakeAgent:
             if actions is None:
                 continue
             key = self.keys.act(msg.env, self.name)
-            self.pubs.publish(key, ActMsg(
-                **self.stamper.stamp(key), env=msg.env, episode=msg.episode, step=msg.step,
-                body_ids=msg.body_ids[going], actions=actions.astype(np.int8),
-            ))
+            for _ in range(self.copies):
+                self.pubs.publish(key, ActMsg(
+                    **self.stamper.stamp(key), env=msg.env, episode=msg.episode, step=msg.step,
+                    body_ids=msg.body_ids[going], actions=actions.astype(np.int8),
+                ))
 
     def close(self) -> None:
         self.stop.set()

@@ -50,12 +50,13 @@ class FakeEnv:
         self.rng = np.random.default_rng(5)
 
     def send(self, step: int, g: int, bodies: list[int], slots: list[int], dones: list[bool],
-             rewards: list[float] | None = None, final: bool = False) -> ObsMsg:
+             rewards: list[float] | None = None, final: bool = False,
+             epsilon: float = 0.0) -> ObsMsg:
         n = len(bodies)
         key = self.keys.obs("e1", "aw")
         msg = ObsMsg(
             **STAMP.stamp(key), run=self.keys.run, env="e1", episode=0, step=step,
-            global_step=g, epsilon=0.0, body_ids=np.array(bodies, np.int64),
+            global_step=g, epsilon=epsilon, body_ids=np.array(bodies, np.int64),
             slots=np.array(slots, np.int64),
             obs=pack_spatial(self.rng.random((n, *SPATIAL)) < 0.3), spatial_shape=SPATIAL,
             features=self.rng.random((n, N_FEATURES), dtype=np.float32),
@@ -65,6 +66,11 @@ class FakeEnv:
         assert wait_matching(self.pubs.get(key), 5)
         self.pubs.publish(key, msg)
         return msg
+
+    def send_again(self, msg: ObsMsg) -> None:
+        """`msg` once more, freshly stamped: what the env does when actions are late."""
+        key = self.keys.obs("e1", "aw")
+        self.pubs.publish(key, msg.model_copy(update=dict(STAMP.stamp(key))))
 
     def act(self) -> ActMsg:
         r = self.acts.get(timeout=10)
@@ -189,3 +195,31 @@ def test_transitions_go_every_few_steps_and_at_the_episode_end(
     held = env.transitions()
     assert (held.step, len(held.batch)) == (1, 2)
     assert np.array_equal(held.batch.spatial, new.obs)
+
+
+def test_a_repeated_obs_gets_the_same_actions_and_adds_nothing(
+    services: Services, monitor: Monitor, open_client: Open, keys: Keys
+) -> None:
+    """The env resends a step's obs when its actions are late; the answer must not change."""
+    s = open_client()
+    env = FakeEnv(s, keys)
+    services.start("agent_worker", "aw", slots=2, push_every=1, target_wait_s=0)
+    monitor.wait_alive(AGENT_WORKER, "aw")
+    bodies, slots = list(range(6)), [0, 1] * 3
+    # ε = 1: acting again would draw new random actions (the same six: 1 in 5⁶).
+    o0 = env.send(0, 0, bodies, slots, [False] * 6, epsilon=1.0)
+    a0 = env.act()
+    for _ in range(2):
+        env.send_again(o0)
+        again = env.act()
+        assert (again.step, again.body_ids.tolist()) == (0, bodies)
+        assert np.array_equal(again.actions, a0.actions)
+    monitor.wait_counter(AGENT_WORKER, "aw", "obs_repeated", 2)
+    o1 = env.send(1, 1, bodies, slots, [False] * 6, epsilon=1.0)
+    t1 = env.transitions()  # one transition per body, from the first answer
+    assert (t1.step, len(t1.batch)) == (1, 6)
+    assert np.array_equal(t1.batch.actions, a0.actions)
+    assert np.array_equal(t1.batch.next_spatial, o1.obs)
+    env.act()
+    assert env.inserts.get(timeout=0.5) is None
+    assert monitor.counters(AGENT_WORKER, "aw")["transitions_pushed"] == 6

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import signal
+import time
 from collections import defaultdict
 from collections.abc import Callable
 
@@ -22,9 +23,11 @@ SHORT = json.dumps({"max_steps": 12})
 
 
 def by_episode(obs: list[ObsMsg]) -> dict[int, list[ObsMsg]]:
+    """Each episode's messages, a resent step's copies after the first left out."""
     out: dict[int, list[ObsMsg]] = defaultdict(list)
     for m in obs:
-        out[m.episode].append(m)
+        if not out[m.episode] or out[m.episode][-1].step != m.step:
+            out[m.episode].append(m)
     return out
 
 
@@ -91,3 +94,40 @@ def test_silent_and_dead_workers_never_stall_an_episode(
     talker.close()
     warned = [ln for ln in proc.output().splitlines() if "no actions from" in ln]
     assert len(warned) == 1 and "silent" in warned[0], warned  # the first miss, once
+
+
+def test_a_lost_answer_costs_a_resend_not_the_deadline(
+    services: Services, monitor: Monitor, open_client: Open, keys: Keys
+) -> None:
+    """Every step's first obs goes unanswered (as if it or its act were lost); the resent
+    copy is answered twice (a duplicate): no action goes missing, nothing is rejected."""
+    seen: set[tuple[int, int]] = set()
+    rng = np.random.default_rng(0)
+
+    def second_copy(m: ObsMsg) -> np.ndarray | None:
+        if (m.episode, m.step) not in seen:
+            seen.add((m.episode, m.step))
+            return None
+        return rng.integers(0, 5, int((~m.dones).sum()))
+
+    agent = FakeAgent(open_client(), keys, "fa", slots=2, policy=second_copy, copies=2)
+    t0 = time.monotonic()
+    proc = services.start("env_worker", "env1", preset_overrides=SHORT, max_episodes=2,
+                          action_deadline_s=60, resend_after_s=0.05)
+    assert services.stop(proc, sig=None, timeout_s=60) == 0  # 60 s per step without resends
+    elapsed = time.monotonic() - t0
+    monitor.wait_counter(ENV_WORKER, "env1", "episodes", 2)
+    c = monitor.counters(ENV_WORKER, "env1")
+    agent.close()
+    asked = [m for m in agent.obs if not m.episode_done and (~m.dones).any()]
+    steps = len({(m.episode, m.step) for m in asked})
+    assert c["missing_actions"] == 0 and steps >= 2 and c["env_steps"] >= steps
+    assert c["obs_resent"] == steps == len(asked) - steps  # one resend per step was enough
+    first = {(m.episode, m.step): m for m in reversed(asked)}
+    for m in asked:  # the resent copy is the first one restamped
+        f = first[(m.episode, m.step)]
+        assert m.seq >= f.seq and np.array_equal(m.obs, f.obs) and m.epsilon == f.epsilon
+    # Each answer's twin is counted, not rejected (the last one may come after the env is done).
+    assert steps - 1 <= c["duplicate_acts"] + c["stale_acts"] <= steps
+    assert not {k: v for k, v in c.items() if k.startswith("rejected") and v}
+    assert elapsed < 30, elapsed
