@@ -122,12 +122,16 @@ def test_a_lost_answer_costs_a_resend_not_the_deadline(
     asked = [m for m in agent.obs if not m.episode_done and (~m.dones).any()]
     steps = len({(m.episode, m.step) for m in asked})
     assert c["missing_actions"] == 0 and steps >= 2 and c["env_steps"] >= steps
-    assert c["obs_resent"] == steps == len(asked) - steps  # one resend per step was enough
+    # Every step needed a resend (one, unless a slow answer met the doubled wait), and each
+    # reached the worker.
+    assert c["obs_resent"] == len(asked) - steps >= steps
     first = {(m.episode, m.step): m for m in reversed(asked)}
     for m in asked:  # the resent copy is the first one restamped
         f = first[(m.episode, m.step)]
         assert m.seq >= f.seq and np.array_equal(m.obs, f.obs) and m.epsilon == f.epsilon
-    # Each answer's twin is counted, not rejected (the last one may come after the env is done).
-    assert steps - 1 <= c["duplicate_acts"] + c["stale_acts"] <= steps
+    # Each copy after the first was answered twice; all but one answer per step are counted,
+    # none rejected (the last step's may come after the env is done).
+    extra = 2 * c["obs_resent"] - steps
+    assert steps - 1 <= c["duplicate_acts"] + c["stale_acts"] <= extra
     assert not {k: v for k, v in c.items() if k.startswith("rejected") and v}
     assert elapsed < 30, elapsed
