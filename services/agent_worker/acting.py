@@ -23,7 +23,6 @@ class EnvState:
     pending: PendingTransitions = field(default_factory=PendingTransitions)
     unsent: list[PackedArrays] = field(default_factory=list)  # finished, not yet pushed
     unsent_from: ObsMsg | None = None  # the newest message `unsent` holds transitions of
-    answered: tuple[np.ndarray, np.ndarray] | None = None  # (bodies, actions) sent at `step`
 
     def repeats(self, msg: ObsMsg) -> bool:
         """`msg` is the step this worker already acted on: the env sent it again."""

@@ -122,16 +122,15 @@ class AgentWorker:
         state = self.envs.setdefault(msg.env, EnvState())
         if state.repeats(msg):  # its answer was lost or late: the same actions again, nothing new
             self.shell.counters.inc("obs_repeated")
-            if state.answered is not None:
-                self.reply(msg, *state.answered)
+            held = state.pending  # what `hold` kept of that step: the bodies and actions sent
+            if held.bodies.size:
+                self.reply(msg, held.bodies, held.actions)
             return None
         # Actions first: the env (and every other worker) waits for them; the transitions
         # can go to the replay a moment later.
         decision = act(msg, self.team, self.rng)
-        state.answered = None
         if decision.bodies.size:
             self.reply(msg, decision.bodies, decision.actions)
-            state.answered = (decision.bodies, decision.actions)
         batch, discarded = complete(state, msg)
         if discarded:
             self.shell.counters.inc("transitions_discarded", discarded)
