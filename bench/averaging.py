@@ -21,8 +21,9 @@ from mapf.wire.codec import decode
 from mapf.wire.keys import AGENT_WORKER, Keys
 from mapf.wire.liveliness import declare_alive
 from mapf.wire.messages import TargetMsg, WeightsMsg, WireSpec
+from mapf.wire.pubsub import BoundedSubscriber, Publishers, query
 from mapf.wire.seq import Stamper
-from mapf.wire.session import BoundedSubscriber, Publishers, Router, open_session, query
+from mapf.wire.session import Router, open_session
 from mapf.wire.settings import ZenohSettings
 
 TEAM = "0"

@@ -19,8 +19,9 @@ from mapf.wire.codec import decode
 from mapf.wire.inflight import InFlightQuery
 from mapf.wire.keys import Keys
 from mapf.wire.messages import PackedArrays, ReplayInfo, SampleReply, TransitionsMsg
+from mapf.wire.pubsub import Publishers, query
 from mapf.wire.seq import Stamper
-from mapf.wire.session import Publishers, Router, open_session, query
+from mapf.wire.session import Router, open_session
 from mapf.wire.settings import ZenohSettings
 from mapf.world.grid import N_FEATURES
 

@@ -19,16 +19,9 @@ from mapf.wire.codec import Rejections, WireError, encode
 from mapf.wire.keys import check_id
 from mapf.wire.liveliness import declare_alive
 from mapf.wire.messages import CtlMsg, Message, MetricsMsg
+from mapf.wire.pubsub import BoundedSubscriber, Publishers, QueryQueue, Received, undeclare_all
 from mapf.wire.seq import SeqTracker, Stamp, Stamper
-from mapf.wire.session import (
-    BoundedSubscriber,
-    Publishers,
-    QueryQueue,
-    Received,
-    SessionError,
-    open_session,
-    undeclare_all,
-)
+from mapf.wire.session import SessionError, open_session
 from mapf.wire.settings import ServiceSettings, SettingsError, load_settings
 
 EXIT_SETTINGS = 2  # a bad MAPF_ variable: the service never starts

@@ -20,8 +20,8 @@ from mapf.wire.codec import Rejections
 from mapf.wire.keys import AGENT_WORKER, ENV_WORKER, REPLAY, Keys
 from mapf.wire.liveliness import LivelinessWatcher
 from mapf.wire.messages import CtlMsg, MetricsMsg, TargetMsg, WireSpec
+from mapf.wire.pubsub import BoundedSubscriber, query, undeclare_all
 from mapf.wire.seq import SeqTracker
-from mapf.wire.session import BoundedSubscriber, query, undeclare_all
 
 log = logging.getLogger("mapf.up")
 

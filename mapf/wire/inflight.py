@@ -6,7 +6,7 @@ import threading
 
 import zenoh
 
-from mapf.wire.session import Received, direct
+from mapf.wire.pubsub import Received, direct
 
 
 class InFlightQuery:

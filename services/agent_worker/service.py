@@ -19,7 +19,7 @@ from mapf.wire.messages import (
     WeightsMsg,
     WireSpec,
 )
-from mapf.wire.session import query
+from mapf.wire.pubsub import query
 from services.agent_worker.acting import EnvState, act, complete, hold, take_unsent
 from services.agent_worker.settings import AgentSettings
 from services.agent_worker.training import Trainer

@@ -9,7 +9,7 @@ from mapf.learn.replay import PackedBatch
 from mapf.learn.team import SlotTeam
 from mapf.wire.inflight import InFlightQuery
 from mapf.wire.messages import SAMPLE_MAX_N, SampleReply
-from mapf.wire.session import Received
+from mapf.wire.pubsub import Received
 from services.common import Shell
 
 

@@ -10,7 +10,7 @@ import numpy as np
 from mapf.learn.acting import isin_ids
 from mapf.learn.inputs import pack_spatial
 from mapf.wire.messages import ActMsg, ObsMsg
-from mapf.wire.session import BoundedSubscriber
+from mapf.wire.pubsub import BoundedSubscriber
 from mapf.world.grid import STAY, Observation
 from services.common import Shell
 from services.env_worker.workers import WorkerDirectory

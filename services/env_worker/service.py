@@ -11,7 +11,7 @@ import numpy as np
 from mapf.learn.runner import sample_training_goals, world_config
 from mapf.learn.schedule import linear_epsilon
 from mapf.wire.messages import TargetMsg
-from mapf.wire.session import query
+from mapf.wire.pubsub import query
 from mapf.world.grid import GridWorld
 from services.common import Shell
 from services.env_worker.exchange import Exchange, StepObs

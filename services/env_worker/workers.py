@@ -11,7 +11,7 @@ from mapf.wire.codec import Rejections
 from mapf.wire.keys import AGENT_WORKER, Keys
 from mapf.wire.liveliness import LivelinessWatcher
 from mapf.wire.messages import MetricsMsg
-from mapf.wire.session import query
+from mapf.wire.pubsub import query
 from services.common import SLOTS
 
 

@@ -12,8 +12,8 @@ from mapf.wire.codec import decode, encode
 from mapf.wire.keys import AGENT_WORKER, Keys
 from mapf.wire.liveliness import declare_alive
 from mapf.wire.messages import ActMsg, MetricsMsg, ObsMsg, SampleReply
+from mapf.wire.pubsub import BoundedSubscriber, Publishers, QueryQueue
 from mapf.wire.seq import Stamper
-from mapf.wire.session import BoundedSubscriber, Publishers, QueryQueue
 
 Policy = Callable[[ObsMsg], np.ndarray | None]  # actions for the bodies not done; None = silent
 

@@ -22,7 +22,7 @@ from mapf.wire.codec import decode
 from mapf.wire.keys import Keys
 from mapf.wire.liveliness import LivelinessWatcher
 from mapf.wire.messages import MetricsMsg
-from mapf.wire.session import BoundedSubscriber
+from mapf.wire.pubsub import BoundedSubscriber
 
 ROOT = Path(__file__).resolve().parents[2]
 T = TypeVar("T")

@@ -20,17 +20,9 @@ from mapf.wire.codec import decode
 from mapf.wire.keys import AGENT_WORKER, ENV_WORKER, REPLAY, TARGET_AVERAGER, Keys
 from mapf.wire.liveliness import LivelinessWatcher
 from mapf.wire.messages import CtlMsg, ReplayInfo, TargetMsg
+from mapf.wire.pubsub import BoundedSubscriber, Publishers, QueryQueue, query, wait_matching
 from mapf.wire.seq import Stamper
-from mapf.wire.session import (
-    BoundedSubscriber,
-    Publishers,
-    QueryQueue,
-    Router,
-    free_port,
-    open_session,
-    query,
-    wait_matching,
-)
+from mapf.wire.session import Router, free_port, open_session
 from tests.integration.services_helpers import ROOT, Monitor, Services, wait_until
 
 DEPLOY = ROOT / "deploy" / "zenoh"

@@ -26,8 +26,8 @@ from mapf.wire.messages import (
     WeightsMsg,
     WireSpec,
 )
+from mapf.wire.pubsub import BoundedSubscriber, Publishers, query, wait_matching
 from mapf.wire.seq import Stamper
-from mapf.wire.session import BoundedSubscriber, Publishers, query, wait_matching
 from mapf.world.grid import N_FEATURES
 from tests.integration.fakes import Serving, sample_answer
 from tests.integration.services_helpers import Monitor, Services

@@ -15,8 +15,8 @@ from mapf.wire.codec import decode
 from mapf.wire.keys import AGENT_WORKER, TARGET_AVERAGER, Keys
 from mapf.wire.liveliness import declare_alive
 from mapf.wire.messages import TargetMsg, WeightsMsg, WireSpec
+from mapf.wire.pubsub import BoundedSubscriber, Publishers, query, wait_matching
 from mapf.wire.seq import Stamper
-from mapf.wire.session import BoundedSubscriber, Publishers, query, wait_matching
 from tests.integration.services_helpers import Monitor, Services
 
 Open = Callable[[], zenoh.Session]

@@ -12,7 +12,7 @@ from mapf.wire.codec import decode, encode
 from mapf.wire.examples import examples
 from mapf.wire.keys import AGENT_WORKER, ENV_WORKER, REPLAY, TARGET_AVERAGER, Keys
 from mapf.wire.messages import ReplayInfo, TargetMsg
-from mapf.wire.session import Publishers, query, wait_matching
+from mapf.wire.pubsub import Publishers, query, wait_matching
 from tests.integration.services_helpers import Monitor, Services
 
 Open = Callable[[], zenoh.Session]

@@ -13,8 +13,8 @@ from mapf.wire.codec import decode
 from mapf.wire.examples import transitions
 from mapf.wire.keys import REPLAY, Keys
 from mapf.wire.messages import CtlMsg, ReplayInfo, SampleReply
+from mapf.wire.pubsub import Publishers, query, wait_matching
 from mapf.wire.seq import Stamper
-from mapf.wire.session import Publishers, query, wait_matching
 from tests.integration.services_helpers import Monitor, Services, wait_until
 
 SPATIAL = (2, 3, 5, 5)  # the tiny preset: k = 2, one team

@@ -12,7 +12,7 @@ import zenoh
 from mapf.wire.codec import decode
 from mapf.wire.keys import AGENT_WORKER, ENV_WORKER, REPLAY, TARGET_AVERAGER, Keys
 from mapf.wire.messages import ReplayInfo, TargetMsg
-from mapf.wire.session import BoundedSubscriber, query
+from mapf.wire.pubsub import BoundedSubscriber, query
 from tests.integration.services_helpers import Monitor, Proc, Services, wait_until
 
 Open = Callable[[], zenoh.Session]

@@ -17,7 +17,7 @@ import zenoh
 from mapf.wire.examples import HEADER, examples
 from mapf.wire.keys import Keys
 from mapf.wire.messages import MetricsMsg, WeightsMsg
-from mapf.wire.session import Publishers
+from mapf.wire.pubsub import Publishers
 from tests.integration.services_helpers import lines_of, zenoh_cli_subscribe
 
 

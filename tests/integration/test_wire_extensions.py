@@ -10,8 +10,8 @@ import zenoh
 
 from mapf.wire.inflight import InFlightQuery
 from mapf.wire.keys import Keys
+from mapf.wire.pubsub import BoundedSubscriber, Publishers, QueryQueue, wait_matching
 from mapf.wire.seq import SeqTracker
-from mapf.wire.session import BoundedSubscriber, Publishers, QueryQueue, wait_matching
 from mapf.wire.settings import ServiceSettings, SettingsError, load_settings
 
 Open = Callable[[], zenoh.Session]

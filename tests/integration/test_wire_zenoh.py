@@ -23,18 +23,9 @@ from mapf.wire.messages import (
     WeightsMsg,
     WireSpec,
 )
+from mapf.wire.pubsub import BoundedSubscriber, Publishers, QueryQueue, query, wait_matching
 from mapf.wire.seq import SeqTracker, Stamp
-from mapf.wire.session import (
-    BoundedSubscriber,
-    Publishers,
-    QueryQueue,
-    Router,
-    SessionError,
-    free_tcp_endpoint,
-    open_session,
-    query,
-    wait_matching,
-)
+from mapf.wire.session import Router, SessionError, free_tcp_endpoint, open_session
 from mapf.wire.settings import ZenohSettings, zenoh_config
 from tests.integration.services_helpers import wait_until
 

@@ -17,7 +17,8 @@ import zenoh
 from mapf.wire.codec import decode
 from mapf.wire.keys import AGENT_WORKER, ENV_WORKER, REPLAY, TARGET_AVERAGER, Keys
 from mapf.wire.messages import TargetMsg
-from mapf.wire.session import BoundedSubscriber, open_session
+from mapf.wire.pubsub import BoundedSubscriber
+from mapf.wire.session import open_session
 from mapf.wire.settings import ZenohSettings
 from tests.integration.services_helpers import (
     Monitor,
