@@ -12,7 +12,7 @@ import torch
 
 from bench.report import sig
 from bench.services import ServiceProcess
-from mapf.commands.up_cmd import split_slots
+from mapf.commands.up_plan import split_slots
 from mapf.learn.ensemble import SlotEnsemble
 from mapf.learn.presets import get_preset
 from mapf.learn.runner import net_spec

@@ -7,7 +7,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from mapf.learn.replay import ReplayTable, SampleToInsertRatio
+from mapf.learn.rate_limit import SampleToInsertRatio
+from mapf.learn.replay import ReplayTable
 from mapf.rundir import write_json_atomic
 
 DONE = "DONE.json"

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from pydantic import Field, ValidationInfo, field_validator
 
-from mapf.learn.replay import SampleToInsertRatio
+from mapf.learn.rate_limit import SampleToInsertRatio
 from mapf.wire.messages import SAMPLE_MAX_N
 from services.settings import PresetSettings
 

@@ -252,7 +252,7 @@ def test_up_and_compose_configure_services_the_same_way(
 ) -> None:
     """Both start `python -m services.<name>` with MAPF_* variables only, read by one loader."""
     from mapf.cli import build_parser
-    from mapf.commands.up_cmd import make_plan
+    from mapf.commands.up_plan import make_plan
 
     plan = make_plan(build_parser().parse_args(["up", "--out", str(tmp_path / "run")]))
     compose = next(r for r in rendered if r.name == "compose defaults")

@@ -238,7 +238,7 @@ def test_plan_splits_slots_and_passes_settings_as_mapf_variables(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     from mapf.cli import build_parser
-    from mapf.commands.up_cmd import make_plan
+    from mapf.commands.up_plan import make_plan
     from mapf.wire.session import SERVICE_RUNTIME
 
     monkeypatch.delenv("ZENOH_RUNTIME", raising=False)
@@ -272,7 +272,7 @@ def test_a_users_zenoh_runtime_reaches_the_services_unchanged(
 ) -> None:
     from mapf.cli import build_parser
     from mapf.commands.launcher import child_environment
-    from mapf.commands.up_cmd import make_plan
+    from mapf.commands.up_plan import make_plan
 
     monkeypatch.setenv("ZENOH_RUNTIME", "(rx: (worker_threads: 3))")
     args = build_parser().parse_args(["up", "--preset", "tiny", "--out", str(tmp_path)])
@@ -282,7 +282,7 @@ def test_a_users_zenoh_runtime_reaches_the_services_unchanged(
 
 def test_client_mode_sends_everything_through_the_router(tmp_path: Path) -> None:
     from mapf.cli import build_parser
-    from mapf.commands.up_cmd import make_plan
+    from mapf.commands.up_plan import make_plan
 
     args = build_parser().parse_args(
         ["up", "--preset", "tiny", "--zenoh-mode", "client", "--out", str(tmp_path)]
@@ -301,13 +301,13 @@ def test_plan_gives_each_agent_worker_its_own_cores(
     argv: list[str], cpus: list[str | None], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     from mapf.cli import build_parser
-    from mapf.commands import up_cmd
+    from mapf.commands import up_plan
 
-    monkeypatch.setattr(up_cmd.os, "sched_getaffinity", lambda pid: {6, 1, 5, 3})
+    monkeypatch.setattr(up_plan.os, "sched_getaffinity", lambda pid: {6, 1, 5, 3})
     args = build_parser().parse_args(
         ["up", "--preset", "tiny", "--agent-workers", "2", "--out", str(tmp_path), *argv]
     )
-    plan = up_cmd.make_plan(args)
+    plan = up_plan.make_plan(args)
     got = [s.env.get("MAPF_CPUS") for s in plan.services if s.service == "agent_worker"]
     assert got == cpus
     assert not any("MAPF_CPUS" in s.env for s in plan.services if s.service != "agent_worker")
@@ -326,7 +326,7 @@ def test_bad_arguments_are_refused_before_anything_starts(
     argv: list[str], message: str, tmp_path: Path
 ) -> None:
     from mapf.cli import build_parser
-    from mapf.commands.up_cmd import make_plan
+    from mapf.commands.up_plan import make_plan
 
     args = build_parser().parse_args(["up", "--preset", "tiny", "--out", str(tmp_path), *argv])
     with pytest.raises(ValueError, match=message):

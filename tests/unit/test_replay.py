@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from mapf.learn.inputs import pack_spatial, to_input, unpack_spatial
-from mapf.learn.replay import ReplayTable, SampleToInsertRatio, TransitionBatch
+from mapf.learn.rate_limit import SampleToInsertRatio
+from mapf.learn.replay import ReplayTable, TransitionBatch
 
 SHAPE = (2, 3, 3, 3)  # 54 bits -> 7 bytes: not a multiple of 8
 N_FEAT = 3
