@@ -4,5 +4,5 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/bootstrap.sh
 .venv/bin/ruff check mapf services bench tests
-.venv/bin/mypy mapf services bench
+.venv/bin/mypy mapf services bench tests
 exec .venv/bin/pytest -q -p no:cacheprovider "$@"

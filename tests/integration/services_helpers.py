@@ -13,7 +13,7 @@ import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any, TypeVar
+from typing import IO, Any, Literal, TypeVar
 
 import pytest
 import zenoh
@@ -53,7 +53,10 @@ def lines_of(stream: IO[str] | None) -> queue.Queue[str]:
     return lines
 
 
-def wait_until(pred: Callable[[], T], timeout_s: float, what: str, step_s: float = 0.05) -> T:
+def wait_until(
+    pred: Callable[[], T | None | Literal[False]], timeout_s: float, what: str,
+    step_s: float = 0.05,
+) -> T:
     """pred()'s first truthy value, polling; AssertionError naming `what` after the timeout."""
     deadline = time.monotonic() + timeout_s
     while True:

@@ -31,6 +31,12 @@ def by_episode(obs: list[ObsMsg]) -> dict[int, list[ObsMsg]]:
     return out
 
 
+def polled(monitor: Monitor) -> bool:
+    """Take in what the metrics topics brought (for use inside a wait_until condition)."""
+    monitor.poll()
+    return True
+
+
 def check_episode(msgs: list[ObsMsg], slots: int) -> None:
     """One worker's view of one episode: lockstep, outcomes of the previous step, terminal."""
     msgs.sort(key=lambda m: m.step)
@@ -43,7 +49,7 @@ def check_episode(msgs: list[ObsMsg], slots: int) -> None:
         # The next message lists exactly the bodies that acted: the ones not done before.
         assert np.array_equal(b.body_ids, a.body_ids[~a.dones])
         # LocalRunner's terminal flags: a body that commits (+10) is done on that step.
-        assert np.isin(b.rewards, np.float32([-0.05, 10.0])).all()
+        assert np.isin(b.rewards, np.array([-0.05, 10.0], np.float32)).all()
         assert b.dones[b.rewards > 0].all()
     for m in msgs:
         assert m.slots.max() < slots and m.epsilon == msgs[0].epsilon
@@ -81,13 +87,13 @@ def test_silent_and_dead_workers_never_stall_an_episode(
     talker = FakeAgent(open_client(), keys, "talker", slots=1, policy=random_policy())
     silent = FakeAgent(open_client(), keys, "silent", slots=1, policy=lambda m: None)
     proc = services.start("env_worker", "env1", preset_overrides=SHORT, action_deadline_s=0.3)
-    wait_until(lambda: monitor.poll() or monitor.episodes, 60, "an episode")
+    wait_until(lambda: polled(monitor) and monitor.episodes, 60, "an episode")
     _, result = monitor.episodes[0]
     assert result["workers"] == 2 and result["missing_actions"] > 0
     silent.close()  # token gone: later steps do not even wait for the deadline
     talker_bodies = len(by_episode(talker.obs)[0][0].body_ids)
     n_before = len(monitor.episodes)
-    wait_until(lambda: monitor.poll() or len(monitor.episodes) >= n_before + 2, 60, "more")
+    wait_until(lambda: polled(monitor) and len(monitor.episodes) >= n_before + 2, 60, "more")
     later = monitor.episodes[-1][1]
     assert later["workers"] == 1 and later["missing_actions"] == 0 and talker_bodies >= 1
     assert services.stop(proc, signal.SIGINT) == 0  # Ctrl-C: the same clean stop

@@ -219,7 +219,8 @@ def test_urgent_puts_never_queue_behind_a_large_block_put(
                 for _ in range(10):
                     pubs.get(data).put(b"d" * 200)
                     pubs.get(urgent, urgent=True).put(b"u" * 200)
-            wait_until(lambda n=100 * attempt: subs[big].received >= n, 20, "the large puts")
+            sent = 100 * attempt
+            wait_until(lambda: subs[big].received >= sent, 20, "the large puts")  # noqa: B023
             time.sleep(0.5)
             got = {k: len(subs[k].drain()) for k in (data, urgent)}
             subs[big].drain()

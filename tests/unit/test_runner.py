@@ -7,11 +7,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from mapf.learn.presets import get_preset
+from mapf.learn.presets import TrainConfig, get_preset
 from mapf.learn.runner import LocalRunner
 
 
-def _cfg(**kw: object):  # type: ignore[no-untyped-def]
+def _cfg(**kw: object) -> TrainConfig:
     base = dict(episodes=6, min_replay=50, target_every=30, slots=3, hidden=(16,), batch_size=8)
     return get_preset("tiny").model_copy(update={**base, **kw})
 
