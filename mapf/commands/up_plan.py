@@ -89,6 +89,7 @@ def service_runtime_env() -> dict[str, str]:
 
 
 def make_plan(args: argparse.Namespace) -> Plan:
+    """The whole plan from `mapf up`'s arguments; a bad one raises ValueError naming it."""
     check_device(args.device)
     if args.agent_threads < 1:
         raise ValueError(f"--agent-threads must be at least 1, got {args.agent_threads}")
