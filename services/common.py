@@ -23,6 +23,7 @@ from mapf.wire.pubsub import BoundedSubscriber, Publishers, QueryQueue, Received
 from mapf.wire.seq import SeqTracker, Stamp, Stamper
 from mapf.wire.session import SessionError, open_session
 from mapf.wire.settings import ServiceSettings, SettingsError, load_settings
+from services.counters import Counters
 
 EXIT_SETTINGS = 2  # a bad MAPF_ variable: the service never starts
 EXIT_NO_ROUTER = 3
@@ -30,36 +31,6 @@ SLOTS = "slots"  # agent workers' metrics counter holding their slot count (the 
 S = TypeVar("S", bound=ServiceSettings)
 M = TypeVar("M", bound=Message)
 Gauges = Callable[[], Mapping[str, int | float]]
-
-
-class Counters:
-    """Named counters and gauges: bumped by the main loop, read by the metrics thread."""
-
-    def __init__(self) -> None:
-        self._values: dict[str, int | float] = {}
-        self._lock = threading.Lock()
-
-    def zero(self, *names: str) -> None:
-        """Declare counters at 0, so metrics show them before the first event."""
-        with self._lock:
-            for name in names:
-                self._values.setdefault(name, 0)
-
-    def inc(self, name: str, n: int | float = 1) -> None:
-        with self._lock:
-            self._values[name] = self._values.get(name, 0) + n
-
-    def set(self, name: str, value: int | float) -> None:
-        with self._lock:
-            self._values[name] = value
-
-    def get(self, name: str) -> int | float:
-        with self._lock:
-            return self._values.get(name, 0)
-
-    def snapshot(self) -> dict[str, int | float]:
-        with self._lock:
-            return dict(self._values)
 
 
 def load_or_exit(cls: type[S]) -> S:

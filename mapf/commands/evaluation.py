@@ -22,9 +22,10 @@ from mapf.learn.evaluate import (
 from mapf.learn.presets import TrainConfig
 from mapf.world.baselines import Policy, make_baseline
 from mapf.world.grid import GridWorld, WorldConfig
+from mapf.world.pattern_files import load_pattern_file
 from mapf.world.patterns import random_pattern
 from mapf.world.render import plot_completion, render_frame, save_gif
-from mapf.world.shapes import load_pattern_file, shape_mask, text_mask
+from mapf.world.shapes import shape_mask, text_mask
 
 HELD_OUT_SEED = 1_000_003  # evaluation patterns come from a stream training never draws from
 

@@ -1,9 +1,6 @@
-"""Named evaluation shapes, bitmap-font text and pattern files rasterised to boolean goal masks."""
+"""Named evaluation shapes and bitmap-font text rasterised to boolean goal masks."""
 
 from __future__ import annotations
-
-import os
-from pathlib import Path
 
 import numpy as np
 
@@ -176,13 +173,14 @@ def shape_mask(name: str, height: int, width: int) -> np.ndarray:
     """Bool (H, W) outline of a named shape, centred, aspect kept, stroke scaled to the grid."""
     if name not in _DRAW:
         raise ValueError(f"unknown shape {name!r}; known shapes: {', '.join(SHAPES)}")
-    _check_size(height, width)
+    check_size(height, width)
     mask = np.zeros((height, width), dtype=bool)
     _DRAW[name](mask, _Frame(height, width), stroke_width(height, width))
     return mask
 
 
-def _check_size(height: int, width: int) -> None:
+def check_size(height: int, width: int) -> None:
+    """ValueError unless the grid is at least 3x3."""
     if height < 3 or width < 3:
         raise ValueError(f"grid {height}x{width} is too small (need at least 3x3)")
 
@@ -228,7 +226,7 @@ def draw_text(
 
 def text_mask(text: str, height: int, width: int) -> np.ndarray:
     """Bool (H, W) mask of text in the embedded 5x7 font, scaled to fit with a margin."""
-    _check_size(height, width)
+    check_size(height, width)
     for ch in text.replace("\n", ""):
         glyph(ch)  # raises ValueError naming an unsupported character
     lines = text.split("\n")
@@ -249,62 +247,3 @@ def text_mask(text: str, height: int, width: int) -> np.ndarray:
     mask = np.zeros((height, width), dtype=bool)
     draw_text(mask, text, top, left, scale, t)
     return mask
-
-
-# ---------------------------------------------------------------- pattern files
-
-
-def _resize_axis(m: np.ndarray, n: int, axis: int) -> np.ndarray:
-    """Resize a bool mask along one axis: nearest when growing, any-of-block when shrinking."""
-    src = m.shape[axis]
-    if n >= src:
-        return np.take(m, ((np.arange(n) + 0.5) * src / n).astype(np.int64), axis=axis)
-    starts = (np.arange(n) * src) // n  # distinct because src > n, so blocks partition the axis
-    return np.logical_or.reduceat(m, starts, axis=axis)
-
-
-def resize_mask(mask: np.ndarray, height: int, width: int) -> np.ndarray:
-    """Resize a bool mask so thin lines survive shrinking (a cell is on if any source pixel is)."""
-    return _resize_axis(_resize_axis(mask, height, 0), width, 1)
-
-
-def _read_npy(path: Path) -> np.ndarray:
-    try:
-        arr = np.load(path, allow_pickle=False)
-    except ValueError as exc:
-        raise ValueError(f"{path}: not a plain .npy array ({exc})") from exc
-    if not isinstance(arr, np.ndarray):
-        raise ValueError(f"{path}: expected a single array, got {type(arr).__name__}")
-    if arr.ndim != 2:
-        raise ValueError(f"{path}: expected a 2-D mask, got shape {arr.shape}")
-    if arr.dtype == bool:
-        return arr
-    if arr.dtype.kind not in "iuf":
-        raise ValueError(f"{path}: expected a bool or 0/1 numeric mask, got dtype {arr.dtype}")
-    if not np.isin(arr, (0, 1)).all():
-        raise ValueError(f"{path}: numeric mask must contain only 0 and 1")
-    return arr.astype(bool)
-
-
-def _read_image(path: Path) -> np.ndarray:
-    from PIL import Image, UnidentifiedImageError
-
-    try:
-        with Image.open(path) as im:
-            rgba = np.asarray(im.convert("RGBA"), dtype=np.float64)
-    except (UnidentifiedImageError, OSError) as exc:
-        raise ValueError(f"{path}: not a readable image ({exc})") from exc
-    lum = 0.299 * rgba[..., 0] + 0.587 * rgba[..., 1] + 0.114 * rgba[..., 2]
-    return (lum < 128) & (rgba[..., 3] >= 128)  # dark, opaque pixels are goals
-
-
-def load_pattern_file(path: str | os.PathLike[str], height: int, width: int) -> np.ndarray:
-    """Bool (H, W) goal mask from a .npy mask or an image (dark opaque pixels are goals)."""
-    p = Path(path)
-    if not p.is_file():
-        raise FileNotFoundError(f"pattern file not found: {p}")
-    _check_size(height, width)
-    mask = _read_npy(p) if p.suffix.lower() == ".npy" else _read_image(p)
-    if not mask.any():
-        raise ValueError(f"{p}: the pattern has no goal cells")
-    return resize_mask(mask, height, width)

@@ -9,15 +9,8 @@ import pytest
 from PIL import Image
 
 from mapf.world.font import CHARS, glyph
-from mapf.world.shapes import (
-    SHAPES,
-    draw_segments,
-    draw_text,
-    load_pattern_file,
-    shape_mask,
-    stroke_width,
-    text_mask,
-)
+from mapf.world.pattern_files import load_pattern_file
+from mapf.world.shapes import SHAPES, draw_segments, draw_text, shape_mask, stroke_width, text_mask
 
 
 def _iou(a: np.ndarray, b: np.ndarray) -> float:

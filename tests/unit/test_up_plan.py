@@ -1,0 +1,108 @@
+"""`mapf up`'s plan before anything starts: services, their MAPF_* variables, cores, bad input."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import pytest
+
+
+def test_plan_splits_slots_and_passes_settings_as_mapf_variables(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from mapf.cli import build_parser
+    from mapf.commands.up_plan import make_plan
+    from mapf.wire.session import SERVICE_RUNTIME
+
+    monkeypatch.delenv("ZENOH_RUNTIME", raising=False)
+
+    args = build_parser().parse_args([
+        "up", "--preset", "tiny", "--agent-workers", "3", "--agent-threads", "2",
+        "--env-workers", "2", "--out",
+        str(tmp_path / "my run"), "--listen", "tcp/0.0.0.0:7500", "--set", "lr=0.002",
+    ])
+    plan = make_plan(args)
+    assert plan.keys.run == "my-run" and plan.connect == "tcp/127.0.0.1:7500"
+    by_id = {s.id: s for s in plan.services}
+    assert set(by_id) == {"replay", "target_averager", "agent_worker-0", "agent_worker-1",
+                          "agent_worker-2", "env_worker-0", "env_worker-1"}
+    assert [by_id[f"agent_worker-{i}"].env["MAPF_SLOTS"] for i in range(3)] == ["3", "3", "2"]
+    assert {by_id[f"agent_worker-{i}"].env["MAPF_TORCH_THREADS"] for i in range(3)} == {"2"}
+    if len(os.sched_getaffinity(0)) < 6:  # 3 workers × 2 threads: not enough cores to pin
+        assert not any("MAPF_CPUS" in s.env for s in plan.services)
+    assert by_id["env_worker-1"].env["MAPF_MAX_EPISODES"] == "60"  # 120 episodes over 2 envs
+    for s in plan.services:
+        assert s.env["MAPF_SERVICE_ID"] == s.id and s.env["MAPF_RUN"] == "my-run"
+        assert s.env["MAPF_ZENOH__CONNECT"] == "tcp/127.0.0.1:7500"
+        assert s.env["MAPF_ZENOH__MODE"] == "peer"  # the default: direct links on loopback
+        assert json.loads(s.env["MAPF_ZENOH__LISTEN"]) == ["tcp/127.0.0.1:0"]
+        assert json.loads(s.env["MAPF_PRESET_OVERRIDES"]) == {"lr": 0.002}
+        assert s.env["ZENOH_RUNTIME"] == SERVICE_RUNTIME
+
+
+def test_a_users_zenoh_runtime_reaches_the_services_unchanged(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from mapf.cli import build_parser
+    from mapf.commands.launcher import child_environment
+    from mapf.commands.up_plan import make_plan
+
+    monkeypatch.setenv("ZENOH_RUNTIME", "(rx: (worker_threads: 3))")
+    args = build_parser().parse_args(["up", "--preset", "tiny", "--out", str(tmp_path)])
+    for s in make_plan(args).services:
+        assert child_environment(s.env)["ZENOH_RUNTIME"] == "(rx: (worker_threads: 3))"
+
+
+def test_client_mode_sends_everything_through_the_router(tmp_path: Path) -> None:
+    from mapf.cli import build_parser
+    from mapf.commands.up_plan import make_plan
+
+    args = build_parser().parse_args(
+        ["up", "--preset", "tiny", "--zenoh-mode", "client", "--out", str(tmp_path)]
+    )
+    for s in make_plan(args).services:
+        assert s.env["MAPF_ZENOH__MODE"] == "client" and "MAPF_ZENOH__LISTEN" not in s.env
+
+
+@pytest.mark.parametrize("argv, cpus", [
+    ([], ["1", "3"]),
+    (["--agent-threads", "2"], ["1,3", "5,6"]),
+    (["--agent-threads", "3"], [None, None]),  # 6 cores wanted, 4 there: the OS places them
+    (["--no-pin"], [None, None]),
+])
+def test_plan_gives_each_agent_worker_its_own_cores(
+    argv: list[str], cpus: list[str | None], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from mapf.cli import build_parser
+    from mapf.commands import up_plan
+
+    monkeypatch.setattr(up_plan.os, "sched_getaffinity", lambda pid: {6, 1, 5, 3})
+    args = build_parser().parse_args(
+        ["up", "--preset", "tiny", "--agent-workers", "2", "--out", str(tmp_path), *argv]
+    )
+    plan = up_plan.make_plan(args)
+    got = [s.env.get("MAPF_CPUS") for s in plan.services if s.service == "agent_worker"]
+    assert got == cpus
+    assert not any("MAPF_CPUS" in s.env for s in plan.services if s.service != "agent_worker")
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--agent-workers", "9"], "only 8 slots"),
+    (["--agent-workers", "0"], "at least 1"),
+    (["--env-workers", "0"], "at least 1"),
+    (["--agent-threads", "0"], "at least 1"),
+    (["--listen", "localhost"], "expected an endpoint"),
+    (["--listen", "tcp/127.0.0.1:0"], "give a port"),
+    (["--minutes", "0"], "must be positive"),
+])
+def test_bad_arguments_are_refused_before_anything_starts(
+    argv: list[str], message: str, tmp_path: Path
+) -> None:
+    from mapf.cli import build_parser
+    from mapf.commands.up_plan import make_plan
+
+    args = build_parser().parse_args(["up", "--preset", "tiny", "--out", str(tmp_path), *argv])
+    with pytest.raises(ValueError, match=message):
+        make_plan(args)
