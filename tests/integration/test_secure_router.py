@@ -3,14 +3,10 @@
 from __future__ import annotations
 
 import shutil
-import signal
-import subprocess
-import sys
 import tempfile
 import threading
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
@@ -22,87 +18,16 @@ from mapf.wire.liveliness import LivelinessWatcher
 from mapf.wire.messages import CtlMsg, ReplayInfo, TargetMsg
 from mapf.wire.pubsub import BoundedSubscriber, Publishers, QueryQueue, query, wait_matching
 from mapf.wire.seq import Stamper
-from mapf.wire.session import Router, free_port, open_session
-from tests.integration.services_helpers import ROOT, Monitor, Services, wait_until
-
-DEPLOY = ROOT / "deploy" / "zenoh"
-PREFIX = "/etc/zenoh/mapf/"  # where the shipped configs expect certificates and users.txt
-ROLES = ("replay", "averager", "env", "agent", "recorder", "monitor", "operator")
-
-
-def _gen_certs(into: Path, *clients: str) -> Path:
-    """deploy/zenoh/gen-certs.sh INTO CLIENTS...: a test CA (reused if there), router, clients."""
-    subprocess.run(
-        ["bash", str(DEPLOY / "gen-certs.sh"), str(into), *clients],
-        check=True, capture_output=True,
-    )
-    return into
-
-
-@dataclass
-class SecureRouter:
-    """`mapf router` from the shipped secure config, certificates and users in `dir`."""
-
-    dir: Path
-    endpoint: str
-    proc: subprocess.Popen[bytes]
-    sessions: list[zenoh.Session] = field(default_factory=list)
-
-    def client_file(self, role: str) -> Path:
-        return self.dir / f"client.{role}.json5"
-
-    def config(self, role: str, password: str | None = None) -> zenoh.Config:
-        """The shipped client config of `role` (pointed at our router), password replaced."""
-        conf = zenoh.Config.from_file(str(self.client_file(role)))
-        conf.insert_json5("connect/endpoints", f'["{self.endpoint}"]')
-        if password is not None:
-            conf.insert_json5("transport/auth/usrpwd/password", f'"{password}"')
-        return conf
-
-    def open(self, role: str) -> zenoh.Session:
-        s = open_session(self.config(role), timeout_s=10)
-        self.sessions.append(s)
-        return s
-
-    def log(self) -> str:
-        return (self.dir / "router.log").read_text(errors="replace")
+from mapf.wire.session import Router, free_port
+from tests.integration.secure_router import ROLES, SecureRouter, gen_certs, started_secure_router
+from tests.integration.services_helpers import Monitor, Services, wait_until
 
 
 @pytest.fixture(scope="module")
 def secure() -> Iterator[SecureRouter]:
     """Test certificates, users.txt.example, and the shipped configs with their paths moved."""
-    tmp = Path(tempfile.mkdtemp(prefix="secure_", dir="/tmp"))
-    _gen_certs(tmp)
-    shutil.copy(DEPLOY / "users.txt.example", tmp / "users.txt")
-    for src in [DEPLOY / "router.secure.json5", *(DEPLOY / f"client.{r}.json5" for r in ROLES)]:
-        (tmp / src.name).write_text(src.read_text().replace(PREFIX, f"{tmp}/"))
-    endpoint = f"tls/127.0.0.1:{free_port()}"
-    with (tmp / "router.log").open("wb") as log:
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "mapf.cli", "router", "--config",
-             str(tmp / "router.secure.json5"), "--listen", endpoint],
-            cwd=ROOT, stdout=log, stderr=subprocess.STDOUT,
-        )
-    router = SecureRouter(tmp, endpoint, proc)
-    ok = False
-    try:
-        wait_until(lambda: "listening" in router.log() or proc.poll() is not None, 30, "router")
-        assert proc.poll() is None, router.log()
+    with started_secure_router() as router:
         yield router
-        ok = True
-    finally:
-        for s in router.sessions:
-            s.close()
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(5)
-        if ok:
-            shutil.rmtree(tmp, ignore_errors=True)
-        else:
-            print(f"---- router {tmp}\n{router.log()[-3000:]}")
 
 
 # ---- authentication ---------------------------------------------------------------------------
@@ -143,7 +68,7 @@ def test_wrong_password_or_unknown_user_cannot_connect(secure: SecureRouter) -> 
 def test_a_client_that_does_not_trust_the_ca_or_speaks_tcp_cannot_connect(
     secure: SecureRouter,
 ) -> None:
-    other_ca = _gen_certs(secure.dir / "other-ca")
+    other_ca = gen_certs(secure.dir / "other-ca")
     conf = secure.config("monitor")
     conf.insert_json5("transport/link/tls/root_ca_certificate", f'"{other_ca / "ca.pem"}"')
     assert not _reaches_router(conf)  # a router it cannot verify: no session
@@ -153,8 +78,8 @@ def test_a_client_that_does_not_trust_the_ca_or_speaks_tcp_cannot_connect(
 
 
 def test_mutual_tls_wants_a_client_certificate_from_the_ca(secure: SecureRouter) -> None:
-    _gen_certs(secure.dir, "agent", "monitor")  # the CA is reused: client certificates
-    stranger = _gen_certs(secure.dir / "stranger-ca", "agent")  # same names, another CA
+    gen_certs(secure.dir, "agent", "monitor")  # the CA is reused: client certificates
+    stranger = gen_certs(secure.dir / "stranger-ca", "agent")  # same names, another CA
     text = (secure.dir / "router.secure.json5").read_text()
     assert "enable_mtls: false," in text
     mtls = secure.dir / "router.mtls.json5"
