@@ -14,7 +14,7 @@ from bench.report import sig
 from bench.services import ServiceProcess
 from mapf.learn.presets import get_preset
 from mapf.learn.replay import PackedBatch, ReplayTable
-from mapf.learn.runner import spatial_shape
+from mapf.learn.world_setup import spatial_shape
 from mapf.wire.codec import decode
 from mapf.wire.inflight import InFlightQuery
 from mapf.wire.keys import Keys

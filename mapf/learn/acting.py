@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import torch
 
 from mapf.learn.replay import TransitionBatch
+
+if TYPE_CHECKING:  # only a type here: the env worker imports this module and needs no torch
+    import torch
 
 
 def epsilon_greedy(q_values: torch.Tensor, eps: float, rng: np.random.Generator) -> np.ndarray:

@@ -17,30 +17,13 @@ from mapf.learn.presets import TrainConfig
 from mapf.learn.replay import ReplayTable
 from mapf.learn.schedule import linear_epsilon
 from mapf.learn.team import SlotTeam
-from mapf.world.grid import N_ACTIONS, N_FEATURES, GridWorld, WorldConfig, n_channels
-from mapf.world.patterns import random_pattern
-
-
-def world_config(cfg: TrainConfig, max_steps: int | None = None) -> WorldConfig:
-    """The world a preset trains in (one team)."""
-    return WorldConfig(k=cfg.k, n_teams=1, max_steps=max_steps or cfg.max_steps)
-
-
-def spatial_shape(cfg: TrainConfig) -> tuple[int, int, int, int]:
-    """One observation's view: (frames t−1 and t, channels of one team, 2k+1, 2k+1)."""
-    side = 2 * cfg.k + 1
-    return (2, n_channels(1), side, side)
+from mapf.learn.world_setup import sample_training_goals, spatial_shape, world_config
+from mapf.world.grid import N_ACTIONS, N_FEATURES, GridWorld
 
 
 def net_spec(cfg: TrainConfig) -> NetSpec:
     """Input size follows the view: both frames' channels plus the feature vector."""
     return NetSpec(math.prod(spatial_shape(cfg)) + N_FEATURES, N_ACTIONS, tuple(cfg.hidden))
-
-
-def sample_training_goals(cfg: TrainConfig, rng: np.random.Generator) -> np.ndarray:
-    """Domain randomisation: a fresh grid size and random pattern every episode."""
-    size = int(rng.integers(cfg.size_min, cfg.size_max + 1))
-    return random_pattern(rng, size, size, cfg.goals_max, cfg.goals_min)
 
 
 class LocalRunner:

@@ -8,8 +8,9 @@ import zlib
 import numpy as np
 import torch
 
-from mapf.learn.runner import net_spec, spatial_shape
+from mapf.learn.runner import net_spec
 from mapf.learn.team import SlotTeam
+from mapf.learn.world_setup import spatial_shape
 from mapf.wire.arrays import crc32
 from mapf.wire.messages import (
     ActMsg,

@@ -8,8 +8,8 @@ from typing import Any
 
 import numpy as np
 
-from mapf.learn.runner import sample_training_goals, world_config
 from mapf.learn.schedule import linear_epsilon
+from mapf.learn.world_setup import sample_training_goals, world_config
 from mapf.wire.messages import TargetMsg
 from mapf.wire.pubsub import query
 from mapf.world.grid import GridWorld

@@ -7,7 +7,7 @@ import time
 import zenoh
 
 from mapf.learn.replay import ReplayTable
-from mapf.learn.runner import spatial_shape
+from mapf.learn.world_setup import spatial_shape
 from mapf.wire.codec import encode
 from mapf.wire.messages import PackedArrays, ReplayInfo, SampleReply, TransitionsMsg
 from mapf.world.grid import N_FEATURES
