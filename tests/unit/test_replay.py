@@ -92,6 +92,22 @@ def test_insert_bigger_than_capacity_keeps_newest() -> None:
     assert (table.size, table.inserts) == (5, 15)
 
 
+def test_ring_matches_row_by_row_writes_for_any_batch_sizes() -> None:
+    """Every slot holds what writing the rows one at a time would leave there (wraps included)."""
+    capacity, rng = 7, np.random.default_rng(3)
+    table, expected, next_id, pos = ReplayTable(capacity, SHAPE, N_FEAT), [-1] * capacity, 0, 0
+    for _ in range(60):
+        n = int(rng.integers(0, 3 * capacity))
+        table.insert(make_batch(range(next_id, next_id + n)))
+        for i in range(next_id, next_id + n):
+            expected[pos], pos = i, (pos + 1) % capacity
+        next_id += n
+        size = min(next_id, capacity)
+        assert stored_ids(table) == expected[:size] and table.pos == pos
+    stored = table._data["spatial"][:capacity]
+    assert (stored == make_batch(expected).pack().spatial).all()
+
+
 def test_sample_returns_only_inserted_transitions_intact() -> None:
     table = ReplayTable(8, SHAPE, N_FEAT, seed=1)
     table.insert(make_batch(range(20)))  # ids 12..19 remain
