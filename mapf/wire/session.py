@@ -122,8 +122,6 @@ class Router:
             if eps:
                 conf.insert_json5("listen/endpoints", json.dumps(eps))
             conf.insert_json5("scouting/multicast/enabled", "false")
-            if not config_file:  # as ZenohSettings.shared_memory: a file's choice stands
-                conf.insert_json5("transport/shared_memory/enabled", "false")
             try:
                 self.session = zenoh.open(conf)
             except zenoh.ZError as e:

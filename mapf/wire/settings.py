@@ -71,11 +71,11 @@ class ZenohSettings(BaseModel):
     listen: Endpoints = Field(default_factory=list)
     # Off by default: docker does not carry multicast, and across hosts it finds strangers.
     multicast_scouting: bool = False
-    # zenoh's shared memory between the processes of one host: off unless asked for. zenoh
-    # moves every message over 3 kB through it, and each process taking part runs two
-    # watchdog threads that wake ~30 times a second and cut into the updates; over loopback
-    # TCP the same messages cost less (README "Assumptions").
-    shared_memory: bool = False
+    # zenoh's shared memory between the processes of one host (None: zenoh's default, on, or
+    # the config file's). On, zenoh moves messages over 3 kB through it: the replay bench
+    # inserts 1.45 M transitions/s with it against 0.93 M over loopback TCP. Off saves each
+    # process two watchdog threads waking ~30 times a second (README "Assumptions").
+    shared_memory: bool | None = None
     # A zenoh json5 config (TLS, user/password, ACL); the fields above are applied on top.
     config_file: FilePath | None = None
     # open_session keeps retrying this long (a client open fails at once if no router is up).
@@ -218,6 +218,6 @@ def zenoh_config(settings: ZenohSettings | ServiceSettings) -> zenoh.Config:
         conf.insert_json5("listen/endpoints", json.dumps(list(z.listen)))
     # Always ours: a file must not silently turn multicast on (DESIGN §5).
     conf.insert_json5("scouting/multicast/enabled", json.dumps(z.multicast_scouting))
-    if z.config_file is None or "shared_memory" in explicit:
+    if z.shared_memory is not None:
         conf.insert_json5("transport/shared_memory/enabled", json.dumps(z.shared_memory))
     return conf

@@ -104,9 +104,9 @@ def test_zenoh_config_from_settings() -> None:
     assert _cfg(conf, "connect/endpoints") == ["tcp/1.2.3.4:7447"]
     assert _cfg(conf, "listen/endpoints") == ["tcp/0.0.0.0:7000"]
     assert _cfg(conf, "scouting/multicast/enabled") is False
+    assert _cfg(conf, "transport/shared_memory/enabled") is True  # zenoh's default
+    conf = zenoh_config(ZenohSettings(shared_memory=False))
     assert _cfg(conf, "transport/shared_memory/enabled") is False
-    conf = zenoh_config(ZenohSettings(shared_memory=True))
-    assert _cfg(conf, "transport/shared_memory/enabled") is True
 
 
 def test_client_without_endpoints_goes_to_the_local_router() -> None:
@@ -122,18 +122,18 @@ def test_config_file_is_the_base(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
         '{ mode: "peer", connect: { endpoints: ["tls/hub:7447"] },\n'
         '  scouting: { multicast: { enabled: true } },  // comments are json5\n'
         '  transport: { link: { rx: { max_message_size: 123456789 } },\n'
-        '               shared_memory: { enabled: true } } }'
+        '               shared_memory: { enabled: false } } }'
     )
     monkeypatch.setenv("MAPF_ZENOH__CONFIG_FILE", str(f))
     conf = zenoh_config(load_settings(ServiceSettings))
     assert _cfg(conf, "mode") == "peer"  # the file's, as no MAPF_ZENOH__MODE was given
     assert _cfg(conf, "connect/endpoints") == ["tls/hub:7447"]
     assert _cfg(conf, "transport/link/rx/max_message_size") == 123456789
-    assert _cfg(conf, "transport/shared_memory/enabled") is True  # the file's
+    assert _cfg(conf, "transport/shared_memory/enabled") is False  # the file's
     assert _cfg(conf, "scouting/multicast/enabled") is False  # ours, always
-    monkeypatch.setenv("MAPF_ZENOH__SHARED_MEMORY", "false")
+    monkeypatch.setenv("MAPF_ZENOH__SHARED_MEMORY", "true")
     conf = zenoh_config(load_settings(ServiceSettings))
-    assert _cfg(conf, "transport/shared_memory/enabled") is False  # the variable's
+    assert _cfg(conf, "transport/shared_memory/enabled") is True  # the variable's
     monkeypatch.setenv("MAPF_ZENOH__MODE", "client")
     monkeypatch.setenv("MAPF_ZENOH__CONNECT", "tcp/other:7447")
     conf = zenoh_config(load_settings(ServiceSettings))
