@@ -73,8 +73,8 @@ class ZenohSettings(BaseModel):
     multicast_scouting: bool = False
     # zenoh's shared memory between the processes of one host (None: zenoh's default, on, or
     # the config file's). On, zenoh moves messages over 3 kB through it: the replay bench
-    # inserts 1.45 M transitions/s with it against 0.93 M over loopback TCP. Off saves each
-    # process two watchdog threads waking ~30 times a second (README "Assumptions").
+    # inserts 1.45 M transitions/s with it against 0.93 M over loopback TCP. Off spares most
+    # processes one or two watchdog threads waking ~30 times a second (README "Assumptions").
     shared_memory: bool | None = None
     # A zenoh json5 config (TLS, user/password, ACL); the fields above are applied on top.
     config_file: FilePath | None = None
@@ -200,7 +200,7 @@ def load_settings(model_cls: type[S], argv_overrides: Mapping[str, Any] | None =
 
 
 def zenoh_config(settings: ZenohSettings | ServiceSettings) -> zenoh.Config:
-    """A zenoh.Config: the config file (if any) as base, then mode, endpoints and scouting."""
+    """A zenoh.Config: the config file (if any) as base, then mode, endpoints, scouting, shm."""
     import zenoh  # here, so settings stay importable (and testable) on their own
 
     z = settings.zenoh if isinstance(settings, ServiceSettings) else settings
