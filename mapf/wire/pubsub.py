@@ -69,7 +69,8 @@ class BoundedSubscriber:
         self.queue: queue.Queue[Received] = queue.Queue(maxsize)
         self._dropped = _Counter()
         self._received = _Counter()
-        self._wake = wake  # set on every sample: one event can wake a loop over many sources
+        self._wake = wake  # set on a sample: one event can wake a loop over many sources
+        self._wake_at = 1  # ...once this many wait (see `wake_when`)
         self._sub = session.declare_subscriber(key_expr, direct(self._on_sample))
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
@@ -79,8 +80,19 @@ class BoundedSubscriber:
             self.queue.put_nowait(Received(str(sample.key_expr), sample.payload.to_bytes(), kind))
         except queue.Full:
             self._dropped.add()
-        if self._wake is not None:
+        if self._wake is not None and self.queue.qsize() >= self._wake_at:
             self._wake.set()
+
+    def wake_when(self, n: int) -> bool:
+        """Set `wake` only once `n` samples wait; True if they already do (do not sleep then).
+
+        A reader owed n replies sleeps through the first n-1: on a busy 2-core box each
+        wake-up costs a preemption of some other process and a cold cache (README "Why").
+        """
+        self._wake_at = max(1, n)
+        # Queue before reading _wake_at in the callback, _wake_at before the queue here:
+        # one of the two sees the other, so the last sample is never slept through.
+        return self.queue.qsize() >= self._wake_at
 
     @property
     def dropped(self) -> int:
@@ -208,13 +220,13 @@ class Publishers:
                 self._pubs[(key, block, urgent)] = pub
             return pub
 
-    def put(self, key: str, payload: bytes, block: bool = False) -> None:
-        self.get(key, block).put(payload)
+    def put(self, key: str, payload: bytes, block: bool = False, urgent: bool = False) -> None:
+        self.get(key, block, urgent).put(payload)
 
     def publish(self, key: str, msg: Message) -> int:
         """Encode and put `msg` with its kind's congestion control and priority; its size."""
         data = encode(msg)
-        self.get(key, msg.BLOCK, msg.URGENT).put(data)
+        self.put(key, data, msg.BLOCK, msg.URGENT)
         return len(data)
 
     def close(self) -> None:

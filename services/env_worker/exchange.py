@@ -9,6 +9,7 @@ import numpy as np
 
 from mapf.learn.acting import isin_ids
 from mapf.learn.inputs import pack_spatial
+from mapf.wire.codec import encode
 from mapf.wire.messages import ActMsg, ObsMsg
 from mapf.wire.pubsub import BoundedSubscriber
 from mapf.world.grid import STAY, Observation
@@ -125,11 +126,15 @@ class Exchange:
                 features=st.obs.features[bodies], rewards=st.rewards[bodies],
                 dones=st.terminal[bodies], episode_done=final,
             )
-            self.shell.publish(key, msg)
-            self.shell.counters.inc("obs_sent")
             self._sent[worker] = (key, msg)
             if active is not None and active[bodies].any():
                 expect[worker] = bodies[active[bodies]]
+        # All built and encoded first, then put back to back: the first put wakes zenoh's
+        # thread, which finds the others already queued (one wake-up a step, not one each).
+        encoded = [(key, msg, encode(msg)) for key, msg in self._sent.values()]
+        for key, msg, data in encoded:
+            self.shell.pubs.put(key, data, msg.BLOCK, msg.URGENT)
+            self.shell.counters.inc("obs_sent")
         return expect
 
     def _gather(self, st: StepObs, expect: dict[str, np.ndarray], actions: np.ndarray) -> bool:
@@ -162,7 +167,9 @@ class Exchange:
             left = deadline - now
             if left <= 0 or self.shell.stopping:
                 break
-            self.shell.wait(min(left, resend_at - now, 0.05))
+            # One wake-up when every owed ActMsg is in (a worker sends one a step), not one each.
+            if not self.acts.wake_when(len(expect)):
+                self.shell.wait(min(left, resend_at - now, 0.05))
         if not expect and not resent:
             # Only steps with no resend: a resend's wait in the average would lengthen the
             # next wait, and so on without end while messages keep being lost.

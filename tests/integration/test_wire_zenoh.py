@@ -99,6 +99,36 @@ def test_a_full_queue_drops_and_counts(open_client: Open, keys: Keys) -> None:
     sub.close()
 
 
+def test_wake_when_sleeps_through_all_but_the_last_owed_sample(
+    open_client: Open, keys: Keys
+) -> None:
+    a, b = open_client(), open_client()
+    key = keys.ctl("stop")
+    wake = threading.Event()
+    sub = BoundedSubscriber(b, keys.all_ctl(), maxsize=16, wake=wake)
+    pubs = Publishers(a)
+    assert wait_matching(pubs.get(key, block=True), 5)
+
+    def send(seq: int) -> None:
+        msg = CtlMsg(**Stamp(producer="p", epoch=1, seq=seq), verb="checkpoint")
+        pubs.put(key, encode(msg), block=True)
+        wait_until(lambda: sub.received == seq + 1, 5, f"sample {seq} received")
+
+    assert not sub.wake_when(3)
+    send(0)
+    send(1)
+    assert not wake.is_set() and sub.queue.qsize() == 2  # two of the three owed: asleep
+    send(2)
+    assert wake.wait(5)  # the third wakes the reader
+    wake.clear()
+    assert sub.wake_when(3) and sub.wake_when(1)  # already queued: the reader must not sleep
+    assert len(sub.drain()) == 3
+    send(3)  # owed one now: every sample wakes
+    assert wake.wait(5)
+    pubs.close()
+    sub.close()
+
+
 def test_liveliness_token_appears_and_disappears(open_client: Open, keys: Keys) -> None:
     # Generous bounds: on 2 loaded cores delivery can take seconds; the waits end early.
     watcher_session, worker = open_client(), open_client()
