@@ -205,7 +205,23 @@ def test_killing_mapf_up_leaves_no_orphans(tmp_path: Path) -> None:
         threads)
     proc.kill()  # SIGKILL: no finally runs; the kernel's parent-death signal must do it
     proc.wait(10)
-    wait_for(lambda: not procs_of_run(run), 15, f"the services of {run} to exit")
+    try:
+        wait_for(lambda: not procs_of_run(run), 15, f"the services of {run} to exit")
+    except AssertionError as e:  # name who is left, and where each of its threads is
+        raise AssertionError(f"{e}: {describe(procs_of_run(run))}") from None
+
+
+def describe(pids: list[int]) -> dict[int, str]:
+    """Each pid's command line and state (for a failure message)."""
+    out: dict[int, str] = {}
+    for pid in pids:
+        try:
+            cmd = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+            state = Path(f"/proc/{pid}/status").read_text().splitlines()[2]
+            out[pid] = f"{cmd.strip()} ({state})"
+        except OSError:
+            out[pid] = "gone"
+    return out
 
 
 @pytest.mark.slow
