@@ -42,14 +42,17 @@ def load_or_exit(cls: type[S]) -> S:
         raise SystemExit(EXIT_SETTINGS) from None
 
 
-def stop_on_signals() -> threading.Event:
+def stop_on_signals(stop: threading.Event | None = None) -> threading.Event:
     """An event set by the first SIGTERM/SIGINT; a second one gets the default (hard) action."""
-    stop = threading.Event()
+    stop = stop if stop is not None else threading.Event()
 
     def handler(signum: int, frame: FrameType | None) -> None:
-        stop.set()
+        # Defaults back first: a second signal arriving inside stop.set() would otherwise run
+        # this handler again there and block for ever on the event's lock, which the outer
+        # call holds (seen: a replay left running after its `mapf up` was SIGKILLed).
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
         signal.signal(signal.SIGINT, signal.default_int_handler)
+        stop.set()
 
     signal.signal(signal.SIGTERM, handler)
     signal.signal(signal.SIGINT, handler)
