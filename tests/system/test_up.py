@@ -207,7 +207,7 @@ def test_killing_mapf_up_leaves_no_orphans(tmp_path: Path) -> None:
     proc.wait(10)
     try:
         wait_for(lambda: not procs_of_run(run), 15, f"the services of {run} to exit")
-    except AssertionError as e:  # name who is left, and where each of its threads is
+    except AssertionError as e:  # name who is left, and in what state
         raise AssertionError(f"{e}: {describe(procs_of_run(run))}") from None
 
 
@@ -217,7 +217,8 @@ def describe(pids: list[int]) -> dict[int, str]:
     for pid in pids:
         try:
             cmd = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
-            state = Path(f"/proc/{pid}/status").read_text().splitlines()[2]
+            status = Path(f"/proc/{pid}/status").read_text().splitlines()
+            state = next((line for line in status if line.startswith("State:")), "State: ?")
             out[pid] = f"{cmd.strip()} ({state})"
         except OSError:
             out[pid] = "gone"
