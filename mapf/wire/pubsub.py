@@ -6,7 +6,7 @@ import logging
 import queue
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any, TypeVar
 
@@ -228,6 +228,16 @@ class Publishers:
         data = encode(msg)
         self.put(key, data, msg.BLOCK, msg.URGENT)
         return len(data)
+
+    def publish_all(self, items: Iterable[tuple[str, Message]]) -> None:
+        """`publish` each (key, msg), all encoded before the first put.
+
+        The first put wakes zenoh's thread, which then finds the others already queued: one
+        wake-up for the lot instead of one each (README "Why").
+        """
+        encoded = [(key, msg, encode(msg)) for key, msg in items]
+        for key, msg, data in encoded:
+            self.put(key, data, msg.BLOCK, msg.URGENT)
 
     def close(self) -> None:
         with self._lock:

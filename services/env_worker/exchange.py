@@ -9,7 +9,6 @@ import numpy as np
 
 from mapf.learn.acting import isin_ids
 from mapf.learn.inputs import pack_spatial
-from mapf.wire.codec import encode
 from mapf.wire.messages import ActMsg, ObsMsg
 from mapf.wire.pubsub import BoundedSubscriber
 from mapf.world.grid import STAY, Observation
@@ -129,12 +128,9 @@ class Exchange:
             self._sent[worker] = (key, msg)
             if active is not None and active[bodies].any():
                 expect[worker] = bodies[active[bodies]]
-        # All built and encoded first, then put back to back: the first put wakes zenoh's
-        # thread, which finds the others already queued (one wake-up a step, not one each).
-        encoded = [(key, msg, encode(msg)) for key, msg in self._sent.values()]
-        for key, msg, data in encoded:
-            self.shell.pubs.put(key, data, msg.BLOCK, msg.URGENT)
-            self.shell.counters.inc("obs_sent")
+        # All built first, then sent together: zenoh's thread wakes once a step, not per worker.
+        self.shell.pubs.publish_all(self._sent.values())
+        self.shell.counters.inc("obs_sent", len(self._sent))
         return expect
 
     def _gather(self, st: StepObs, expect: dict[str, np.ndarray], actions: np.ndarray) -> bool:
