@@ -50,7 +50,8 @@ def load_settings(run_dir: Path) -> TrainConfig:
     if not path.is_file():
         raise FileNotFoundError(f"{run_dir} is not a run directory (no {SETTINGS})")
     data = json.loads(path.read_text())
-    return TrainConfig.model_validate(data["config"])
+    # Runs from before the commit rule was a setting were trained under "enter".
+    return TrainConfig.model_validate({"commit_on": "enter", **data["config"]})
 
 
 def read_metrics(run_dir: Path) -> list[dict[str, Any]]:
@@ -87,7 +88,9 @@ class RunDir:
         self._metrics.write(json.dumps(record, sort_keys=True) + "\n")
         if self._tb is None:
             return
-        for key, name in TB_NAMES.items():
+        # Zero-shot probe fields keep their own names (`zero_shot/x150/completion`).
+        names = {**TB_NAMES, **{k: k for k in record if k.startswith("zero_shot/")}}
+        for key, name in names.items():
             value = record.get(key)
             if isinstance(value, int | float) and math.isfinite(value):
                 self._tb.add_scalar(name, value, step)

@@ -19,6 +19,7 @@ from mapf.commands.evaluation import (
 from mapf.learn.evaluate import EpisodeResult
 from mapf.learn.presets import TrainConfig
 from mapf.rundir import load_settings
+from mapf.world.grid import COMMIT_RULES
 
 POLICIES = ("learned", "slots", "random", "greedy", "oracle")
 
@@ -37,6 +38,8 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--episodes", type=int, default=None)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--k", type=int, default=None, help="view radius (baselines without RUN_DIR)")
+    p.add_argument("--commit-on", choices=COMMIT_RULES, default=None,
+                   help="commit rule (default: the run's own; stay without RUN_DIR)")
     p.add_argument("--json", type=Path, default=None, help="write the summary here")
     p.add_argument("--gif", type=Path, default=None, help="write the first episode as a GIF")
     p.add_argument("--plot", type=Path, default=None, help="completion-over-time PNG")
@@ -64,6 +67,13 @@ def _resolve(args: argparse.Namespace) -> tuple[TrainConfig | None, int, int, in
     return cfg, size, k, steps
 
 
+def commit_rule(asked: str | None, cfg: TrainConfig | None) -> str:
+    """The rule to evaluate under: the one asked for, else the run's own, else the default."""
+    if asked is not None:
+        return asked
+    return cfg.commit_on if cfg is not None else TrainConfig.model_fields["commit_on"].default
+
+
 def _default_plot(run_dir: Path | None, stem: str) -> Path:
     """RUN_DIR/eval/<stem>.png, or ./<stem>.png for baselines without a run."""
     safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", stem)
@@ -84,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
     summary, results = evaluate(
         policy, pattern, size=size, k=k, steps=steps, episodes=episodes, seed=args.seed,
         goals_range=default_goals_range(cfg, size), agents=args.agents, gif=args.gif,
-        on_episode=on_episode,
+        on_episode=on_episode, commit_on=commit_rule(args.commit_on, cfg),
     )
     summary["policy"] = args.policy
     plot = args.plot or (args.json.with_suffix(".png") if args.json else _default_plot(
@@ -92,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
     plot.parent.mkdir(parents=True, exist_ok=True)
     write_plot({args.policy: results}, steps, plot, f"{pattern.label} {size}x{size}")
     print(f"completion-over-time plot: {plot}", file=sys.stderr)
-    print(f"{args.policy} on {pattern.label} {size}x{size}: "
+    print(f"{args.policy} on {pattern.label} {size}x{size} (commit on {summary['commit_on']}): "
           f"completion {summary['completion']:.3f}, "
           f"success {summary['success']:.2f}, steps to 85% {summary['steps_to_85']}, "
           f"steps to 100% {summary['steps_to_100']}")

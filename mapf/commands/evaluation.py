@@ -107,12 +107,13 @@ def evaluate(
     episodes: int,
     seed: int,
     goals_range: tuple[int, int],
+    commit_on: str = "stay",
     agents: int | None = None,
     gif: Path | None = None,
     on_episode: Callable[[int, EpisodeResult], None] | None = None,
 ) -> tuple[dict[str, Any], list[EpisodeResult]]:
     """Run the protocol; the first episode is recorded to a GIF when asked."""
-    world = GridWorld(WorldConfig(k=k, max_steps=steps), seed=seed)
+    world = GridWorld(WorldConfig(k=k, max_steps=steps, commit_on=commit_on), seed=seed)
     results: list[EpisodeResult] = []
     for i, goals in enumerate(pattern.masks(size, episodes, seed, goals_range)):
         if not goals.any():
@@ -126,7 +127,8 @@ def evaluate(
         if on_episode:
             on_episode(i, result)
     summary = summarize(results)
-    summary.update({"pattern": pattern.label, "size": size, "k": k, "steps": steps, "seed": seed})
+    summary.update({"pattern": pattern.label, "size": size, "k": k, "steps": steps, "seed": seed,
+                    "commit_on": commit_on})
     return summary, results
 
 

@@ -1,4 +1,5 @@
-"""End-of-training evaluation: held-out random patterns and `x`, learned vs random walk."""
+"""End-of-training evaluation: held-out random patterns and `x` (learned vs random walk), and
+`x` zero-shot at 150×150 with 550 agents (learned vs greedy)."""
 
 from __future__ import annotations
 
@@ -9,10 +10,11 @@ from typing import Any
 import torch
 
 from mapf.commands.evaluation import PatternSpec, default_goals_range, evaluate, write_plot
+from mapf.commands.zero_shot import ZeroShotProbe
 from mapf.learn.evaluate import LearnedPolicy
 from mapf.learn.presets import TrainConfig
 from mapf.learn.runner import net_spec
-from mapf.world.baselines import RandomPolicy
+from mapf.world.baselines import GreedyPolicy, Policy, RandomPolicy
 
 
 def final_evaluation(run_dir: Path, target_flat: torch.Tensor, cfg: TrainConfig) -> dict[str, Any]:
@@ -32,9 +34,19 @@ def final_evaluation(run_dir: Path, target_flat: torch.Tensor, cfg: TrainConfig)
         for name, policy in policies:
             gif = out / f"{label}.gif" if name == "learned" else None
             s, results = evaluate(policy, pattern, size=size, k=cfg.k, steps=steps,
-                                  episodes=episodes, seed=0, goals_range=goals, gif=gif)
+                                  episodes=episodes, seed=0, goals_range=goals, gif=gif,
+                                  commit_on=cfg.commit_on)
             summary[f"{label}/{name}"] = s
             curves[name] = results
         write_plot(curves, steps, out / f"{label}_completion.png", f"{label} {size}x{size}")
+    probe = ZeroShotProbe(episodes=3)
+    curves = {}
+    baselines: tuple[tuple[str, Policy], ...] = (
+        ("learned", LearnedPolicy(target_flat, spec)), ("greedy", GreedyPolicy()))
+    for name, baseline in baselines:
+        s, curves[name] = probe.run(baseline, cfg)
+        summary[f"{probe.label}/{name}"] = s
+    write_plot(curves, probe.steps, out / f"{probe.label}_completion.png",
+               f"{probe.shape} {probe.size}x{probe.size}, {probe.agents} agents")
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     return {key: round(val["completion"], 4) for key, val in summary.items()}

@@ -9,8 +9,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+from mapf.commands.eval_cmd import commit_rule
 from mapf.commands.evaluation import PatternSpec, default_goals_range, evaluate, make_policy
 from mapf.rundir import load_settings
+from mapf.world.grid import COMMIT_RULES
 from mapf.world.shapes import SHAPES
 
 SUITE_POLICIES = ("learned", "random", "greedy", "oracle")
@@ -26,6 +28,8 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--agents", default="x=550", help="NAME=N pairs; other shapes get |P| agents")
     p.add_argument("--episodes", type=int, default=1)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--commit-on", choices=COMMIT_RULES, default=None,
+                   help="commit rule (default: the run's own)")
     p.add_argument("--out", type=Path, default=None, help="directory for JSON and GIFs")
     p.set_defaults(func=run)
 
@@ -45,6 +49,7 @@ def run(args: argparse.Namespace) -> int:
     shapes = [s for s in args.shapes.split(",") if s]
     policies = [p for p in args.policies.split(",") if p]
     agents = _agents(args.agents)
+    rule = commit_rule(args.commit_on, cfg)
     if args.out:
         args.out.mkdir(parents=True, exist_ok=True)
     table: dict[str, dict[str, float]] = {}
@@ -57,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
                 policy, PatternSpec(shape=shape), size=args.size, k=cfg.k, steps=args.steps,
                 episodes=args.episodes, seed=args.seed,
                 goals_range=default_goals_range(cfg, args.size), agents=agents.get(shape),
-                gif=gif,
+                gif=gif, commit_on=rule,
             )
             table.setdefault(shape, {})[name] = round(summary["completion"], 4)
             print(f"{shape:8s} {name:8s} completion {summary['completion']:.3f} "
@@ -69,5 +74,6 @@ def run(args: argparse.Namespace) -> int:
     print(header)
     for shape, row in table.items():
         print(f"{shape:10s}" + "".join(f"{row[p]:9.3f}" for p in policies))
-    print(json.dumps({"size": args.size, "steps": args.steps, "completion": table}))
+    print(json.dumps({"size": args.size, "steps": args.steps, "commit_on": rule,
+                      "completion": table}))
     return 0

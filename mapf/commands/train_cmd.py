@@ -14,6 +14,7 @@ import torch
 
 from mapf.commands.final_eval import final_evaluation
 from mapf.commands.progress import Progress
+from mapf.commands.zero_shot import ZeroShotProbe, probe_metrics
 from mapf.learn.presets import TrainConfig, get_preset
 from mapf.learn.runner import LocalRunner
 from mapf.rundir import RunDir, load_settings
@@ -37,6 +38,8 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--threads", type=int, default=None,
                    help="torch threads (default: torch's; use 1 when sharing the cores)")
     p.add_argument("--no-eval", action="store_true", help="skip the final evaluation")
+    p.add_argument("--zero-shot-every", type=float, default=3.0, metavar="MIN",
+                   help="evaluate θ⁻ on x at 150×150 (550 agents) every MIN minutes; 0 = never")
     p.set_defaults(func=run)
 
 
@@ -62,6 +65,8 @@ def check_device(device: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.zero_shot_every < 0:
+        raise ValueError(f"--zero-shot-every must be >= 0 minutes, got {args.zero_shot_every}")
     if not args.local:
         raise ValueError("distributed training runs with `mapf up`; use `mapf train --local` here")
     check_device(args.device)
@@ -85,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
         runner.load_checkpoint(out / "checkpoint")
         print(f"resumed {out} at episode {runner.episode}, env step {runner.env_steps}")
     run_dir = RunDir(out, cfg, extra={"device": args.device, "runner": "local"})
-    train_loop(runner, run_dir, args.minutes)
+    train_loop(runner, run_dir, args.minutes, args.zero_shot_every)
     if not args.no_eval:
         summary = final_evaluation(run_dir.path, runner.target_flat(), cfg)
         print(json.dumps(summary))
@@ -93,8 +98,11 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def train_loop(runner: LocalRunner, run_dir: RunDir, minutes: float | None) -> None:
-    """Episodes until the budget ends or Ctrl-C; checkpoints on schedule and at the end."""
+def train_loop(
+    runner: LocalRunner, run_dir: RunDir, minutes: float | None, zero_shot_every: float = 0.0
+) -> None:
+    """Episodes until the budget ends or Ctrl-C; checkpoints on schedule and at the end; the
+    zero-shot probe every `zero_shot_every` minutes (its time counts in the budget)."""
     cfg = runner.cfg
     stop = {"now": False}
 
@@ -105,6 +113,8 @@ def train_loop(runner: LocalRunner, run_dir: RunDir, minutes: float | None) -> N
     deadline = time.monotonic() + minutes * 60 if minutes else None
     start, steps0, updates0 = time.monotonic(), runner.env_steps, runner.updates
     progress = Progress(total=cfg.episodes, start=runner.episode)
+    probe = ZeroShotProbe()
+    next_probe = start + zero_shot_every * 60 if zero_shot_every > 0 else None
     try:
         while runner.episode < cfg.episodes and not stop["now"]:
             if deadline is not None and time.monotonic() >= deadline:
@@ -118,6 +128,9 @@ def train_loop(runner: LocalRunner, run_dir: RunDir, minutes: float | None) -> N
             progress.update(metrics)
             if runner.episode % cfg.checkpoint_every == 0:
                 save(runner, run_dir)
+            if next_probe is not None and time.monotonic() >= next_probe:
+                log_probe(runner, run_dir, probe, start)
+                next_probe = time.monotonic() + zero_shot_every * 60
     finally:
         progress.close()
         signal.signal(signal.SIGINT, old[0])
@@ -127,6 +140,18 @@ def train_loop(runner: LocalRunner, run_dir: RunDir, minutes: float | None) -> N
     save(runner, run_dir)
     print(f"stopped at episode {runner.episode}, {runner.env_steps} env steps; "
           f"run in {run_dir.path}")
+
+
+def log_probe(runner: LocalRunner, run_dir: RunDir, probe: ZeroShotProbe, start: float) -> None:
+    """One zero-shot record (θ⁻ as it is now) in metrics.jsonl and TensorBoard, and a line."""
+    summary = probe.learned(runner.target_flat(), runner.cfg)
+    record = {"episode": runner.episode, "env_steps": runner.env_steps,
+              "wall_s": time.monotonic() - start, "target_version": runner.team.target_version,
+              **probe_metrics(probe, summary)}
+    run_dir.log(record, runner.env_steps)
+    print(f"zero-shot {probe.shape} {probe.size}x{probe.size} ({probe.agents} agents) at "
+          f"{record['wall_s'] / 60:.1f} min, env step {runner.env_steps}: completion "
+          f"{summary['completion']:.3f}", flush=True)
 
 
 def save(runner: LocalRunner, run_dir: RunDir) -> None:

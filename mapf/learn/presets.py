@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 
@@ -19,6 +21,19 @@ class TrainConfig(BaseModel):
     goals_max: int = Field(24, ge=1)
     max_steps: int = Field(100, ge=1)
     eval_size: int = Field(24, ge=4)
+    # DESIGN §3: commit by choosing STAY on an uncovered own goal ("stay", the paper's), or on
+    # entering one ("enter", MAgent's arrange). Run directories without it load as "enter".
+    commit_on: Literal["stay", "enter"] = "stay"
+    # A team term on top of the paper's +10 / −0.05 (issue 16): see WorldConfig. 0 = paper.
+    shallow_commit_penalty: float = Field(0.0, ge=0)
+    # Scale randomisation (issue 16): with density_max set, an episode's goal count is its
+    # area × a density drawn from [density_min, density_max] (clipped to [goals_min,
+    # goals_max]); bodies = goals × (1 + U(0, extra_agents_max)); the episode lasts
+    # max(max_steps, steps_per_side × side) steps.
+    density_min: float = Field(0.0, ge=0, le=0.5)
+    density_max: float | None = Field(None, gt=0, le=0.5)
+    extra_agents_max: float = Field(0.0, ge=0, le=4)
+    steps_per_side: float = Field(0.0, ge=0)
     # Team: slots are the agent networks; bodies are mapped onto them round-robin.
     slots: int = Field(24, ge=1)
     hidden: tuple[int, ...] = (128, 128)
@@ -55,7 +70,9 @@ class TrainConfig(BaseModel):
             raise ValueError(f"size_min ({self.size_min}) > size_max ({self.size_max})")
         if self.goals_min > self.goals_max:
             raise ValueError(f"goals_min ({self.goals_min}) > goals_max ({self.goals_max})")
-        if self.goals_max > self.size_min * self.size_min // 2:
+        if self.density_max is not None and self.density_min > self.density_max:
+            raise ValueError(f"density_min ({self.density_min}) > density_max ({self.density_max})")
+        if self.goals_max > self.size_max * self.size_max // 2:
             raise ValueError(f"goals_max ({self.goals_max}) too large for size_min {self.size_min}")
         return self
 

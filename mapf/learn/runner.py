@@ -17,7 +17,7 @@ from mapf.learn.presets import TrainConfig
 from mapf.learn.replay import ReplayTable
 from mapf.learn.schedule import linear_epsilon
 from mapf.learn.team import SlotTeam
-from mapf.learn.world_setup import sample_training_goals, spatial_shape, world_config
+from mapf.learn.world_setup import reset_training_episode, spatial_shape, world_config
 from mapf.world.grid import N_ACTIONS, N_FEATURES, GridWorld
 
 
@@ -69,7 +69,7 @@ class LocalRunner:
     def run_episode(self) -> dict[str, Any]:
         """One training episode; returns its metrics."""
         eps = self.epsilon()
-        obs = self.world.reset(sample_training_goals(self.cfg, self.rng))
+        obs = reset_training_episode(self.world, self.cfg, self.rng)
         n = self.world.n_agents
         slots = round_robin_slots(n, self.team.n_slots)
         pending = PendingTransitions()

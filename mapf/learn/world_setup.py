@@ -6,16 +6,21 @@ torch) saves those services torch's import time and memory.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from mapf.learn.presets import TrainConfig
-from mapf.world.grid import WorldConfig, n_channels
+from mapf.world.grid import GridWorld, Observation, WorldConfig, n_channels
 from mapf.world.patterns import random_pattern
 
 
 def world_config(cfg: TrainConfig, max_steps: int | None = None) -> WorldConfig:
     """The world a preset trains in (one team)."""
-    return WorldConfig(k=cfg.k, n_teams=1, max_steps=max_steps or cfg.max_steps)
+    return WorldConfig(
+        k=cfg.k, n_teams=1, max_steps=max_steps or cfg.max_steps, commit_on=cfg.commit_on,
+        shallow_commit_penalty=cfg.shallow_commit_penalty,
+    )
 
 
 def spatial_shape(cfg: TrainConfig) -> tuple[int, int, int, int]:
@@ -24,7 +29,33 @@ def spatial_shape(cfg: TrainConfig) -> tuple[int, int, int, int]:
     return (2, n_channels(1), side, side)
 
 
-def sample_training_goals(cfg: TrainConfig, rng: np.random.Generator) -> np.ndarray:
-    """Domain randomisation: a fresh grid size and random pattern every episode."""
+@dataclass(frozen=True)
+class EpisodeLayout:
+    """One training episode's draw: the goals, how many bodies, how many steps."""
+
+    goals: np.ndarray  # bool (side, side)
+    n_agents: int
+    max_steps: int
+
+
+def sample_training_episode(cfg: TrainConfig, rng: np.random.Generator) -> EpisodeLayout:
+    """Domain randomisation: a fresh grid size, pattern, body count and length every episode."""
     size = int(rng.integers(cfg.size_min, cfg.size_max + 1))
-    return random_pattern(rng, size, size, cfg.goals_max, cfg.goals_min)
+    lo, hi = cfg.goals_min, min(cfg.goals_max, size * size // 2)
+    if cfg.density_max is not None:
+        density = rng.uniform(cfg.density_min, cfg.density_max)
+        lo = hi = int(np.clip(round(density * size * size), cfg.goals_min, hi))
+    goals = random_pattern(rng, size, size, hi, min(lo, hi))
+    n_goals = int(goals.sum())
+    extra = rng.uniform(0.0, cfg.extra_agents_max) if cfg.extra_agents_max > 0 else 0.0
+    n_agents = min(int(round(n_goals * (1.0 + extra))), size * size)
+    steps = max(cfg.max_steps, int(round(cfg.steps_per_side * size)))
+    return EpisodeLayout(goals=goals, n_agents=max(n_agents, 1), max_steps=steps)
+
+
+def reset_training_episode(
+    world: GridWorld, cfg: TrainConfig, rng: np.random.Generator
+) -> Observation:
+    """Start `world` on a fresh training draw (the in-process runner and the env worker alike)."""
+    layout = sample_training_episode(cfg, rng)
+    return world.reset(layout.goals, n_agents=layout.n_agents, max_steps=layout.max_steps)

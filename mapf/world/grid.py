@@ -16,6 +16,10 @@ ACTION_DELTAS = np.array([[0, 0], [-1, 0], [1, 0], [0, -1], [0, 1]], dtype=np.in
 # one-hot last action (5), last reward (1), row/(H-1), col/(W-1), goals-in-view/(V*V)
 N_FEATURES = 9
 ACTION_DELTAS.flags.writeable = False
+# How an agent commits (DESIGN §3): "stay" = by choosing STAY on an uncovered own goal (the
+# paper's "decide to commit"); "enter" = absorbed by the first uncovered own goal it ends a
+# step on (MAgent "arrange"), which seals the inside of closed outlines.
+COMMIT_RULES = ("stay", "enter")
 
 
 def n_channels(n_teams: int) -> int:
@@ -32,10 +36,17 @@ class WorldConfig:
     max_steps: int = 200
     commit_reward: float = 10.0
     step_penalty: float = 0.05  # reward is -step_penalty per step before commit, 0 after
+    commit_on: str = "stay"  # one of COMMIT_RULES
+    # Under "stay": taken off the commit reward when the agent commits although the next
+    # cell along its last move is an uncovered own goal (it could have gone one deeper and
+    # left this one to the agents behind it). 0 = the paper's reward.
+    shallow_commit_penalty: float = 0.0
 
     def __post_init__(self) -> None:
         if self.k < 0 or self.n_teams < 1 or self.max_steps < 1:
             raise ValueError(f"need k >= 0, n_teams >= 1, max_steps >= 1: {self}")
+        if self.commit_on not in COMMIT_RULES:
+            raise ValueError(f"commit_on must be one of {COMMIT_RULES}, got {self.commit_on!r}")
 
 
 @dataclass
@@ -79,6 +90,8 @@ class GridWorld:
         self._side = 2 * config.k + 1
         self._n_channels = n_channels(config.n_teams)
         self._pad = max(config.k, 1)  # >= 1 so every move target lies inside the padded grid
+        self._stay_commits = config.commit_on == "stay"
+        self._max_steps = config.max_steps
         self._ready = False
         # Empty state until the first reset, so the read-only views work from the start.
         self._pos = np.zeros((0, 2), dtype=np.int64)
@@ -104,14 +117,18 @@ class GridWorld:
         obstacles: np.ndarray | None = None,
         *,
         positions: np.ndarray | None = None,
+        max_steps: int | None = None,
     ) -> Observation:
         """Start an episode on `goals` (int team grid or bool mask = team 0), agents at random.
 
         `n_agents` is per team: an int gives every team that many, a sequence one count per team,
         None one agent per goal of that team. `positions` (int (n, 2), agents ordered by team)
-        replaces the random placement, for scripted scenarios and tests. Raises ValueError on
-        inconsistent input.
+        replaces the random placement, for scripted scenarios and tests. `max_steps` replaces
+        the config's episode length for this episode. Raises ValueError on inconsistent input.
         """
+        if max_steps is not None and max_steps < 1:
+            raise ValueError(f"max_steps must be >= 1, got {max_steps}")
+        self._max_steps = max_steps or self.config.max_steps
         n_teams = self.config.n_teams
         goal_team, blocked, counts = parse_layout(goals, n_agents, obstacles, n_teams)
         h, w = goal_team.shape
@@ -155,7 +172,7 @@ class GridWorld:
         return self.observe()
 
     def step(self, actions: np.ndarray) -> StepResult:
-        """Move every uncommitted agent at once, commit those on their own goal, observe."""
+        """Move every uncommitted agent at once, commit per `commit_on`, observe."""
         if not self._ready:
             raise RuntimeError("call reset() before step()")
         n = self.n_agents
@@ -181,9 +198,11 @@ class GridWorld:
             self._pos[movers] += ACTION_DELTAS[act[movers]]
             self._obs.move_agents(old, new, self._teams[movers])
 
-        # Commit: uncommitted agents on an uncovered goal of their own team. Two agents never
-        # share a cell, so each goal is claimed at most once.
+        # Commit: uncommitted agents on an uncovered goal of their own team (under "stay" only
+        # those that chose STAY). Two agents never share a cell, so a goal is claimed once.
         newly = ~was & (self._goal_flat[cells] == self._teams) & ~self._covered_flat[cells]
+        if self._stay_commits:
+            newly &= act == STAY
         rewards = np.where(was, np.float32(0), np.float32(-cfg.step_penalty)).astype(np.float32)
         fresh = np.flatnonzero(newly)
         committed = was
@@ -192,6 +211,8 @@ class GridWorld:
             self._covered_flat[cells[fresh]] = True
             self._n_covered += int(fresh.size)
             rewards[fresh] = cfg.commit_reward
+            if cfg.shallow_commit_penalty and self._stay_commits:
+                rewards[fresh] -= cfg.shallow_commit_penalty * self._shallow(fresh)
             self._obs.cover_goals(cells[fresh], self._teams[fresh])
         self._committed = committed
         self.t += 1
@@ -200,7 +221,7 @@ class GridWorld:
         self._prev, self._cur = self._cur, self._frame()
 
         finished = self._n_covered == self._n_goals or bool(committed.all())
-        timeout = self.t >= cfg.max_steps
+        timeout = self.t >= self._max_steps
         return StepResult(
             obs=self.observe(),
             rewards=rewards.copy(),
@@ -210,6 +231,14 @@ class GridWorld:
             truncated=timeout and not finished,
             collisions=collisions,
         )
+
+    def _shallow(self, agents: np.ndarray) -> np.ndarray:
+        """bool (m,): the cell beyond each committing agent, along its last move, is still an
+        uncovered goal of its team (goals covered in this same step count as covered)."""
+        last = self._last_action[agents]
+        beyond = self._cells[agents] + self._dflat[last]
+        own = self._goal_flat[beyond] == self._teams[agents]
+        return (last != STAY) & own & ~self._covered_flat[beyond]
 
     # ----------------------------------------------------------------------------- observation
     def _frame(self) -> np.ndarray:

@@ -136,7 +136,8 @@ class MapfParallelEnv(ParallelEnv[str, np.ndarray, int]):
         return obs, rewards, terminated, truncated, infos
 
     def render(self) -> str | None:
-        """ansi: one character per cell (# obstacle, digit = agent's team, * committed, o goal)."""
+        """ansi: one character per cell (# obstacle, digit = agent's team, * committed, o goal,
+        + an uncommitted agent standing on an uncovered goal of its team)."""
         if self.render_mode != "ansi":
             return None
         w = self.world
@@ -144,7 +145,9 @@ class MapfParallelEnv(ParallelEnv[str, np.ndarray, int]):
         grid[(w.goal_team >= 0) & ~w.covered] = "o"
         grid[w.obstacles] = "#"
         rows, cols = w.positions[:, 0], w.positions[:, 1]
-        grid[rows, cols] = np.where(w.committed, "*", (w.teams % 10).astype(str))
+        on_goal = (w.goal_team[rows, cols] == w.teams) & ~w.covered[rows, cols]
+        agent = np.where(on_goal, "+", (w.teams % 10).astype(str))
+        grid[rows, cols] = np.where(w.committed, "*", agent)
         return "\n".join("".join(row) for row in grid)
 
     def state(self) -> np.ndarray:

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from mapf.learn.schedule import linear_epsilon
-from mapf.learn.world_setup import sample_training_goals, world_config
+from mapf.learn.world_setup import reset_training_episode, world_config
 from mapf.wire.messages import TargetMsg
 from mapf.wire.pubsub import query
 from mapf.world.grid import GridWorld
@@ -90,7 +90,7 @@ class EnvWorker:
     def run_episode(self, workers: dict[str, int]) -> dict[str, Any] | None:
         """One episode; None if a stop interrupted it."""
         eps = self.epsilon()
-        obs = self.world.reset(sample_training_goals(self.cfg, self.rng))
+        obs = reset_training_episode(self.world, self.cfg, self.rng)
         n = self.world.n_agents
         offset = int(self.rng.integers(0, max(sum(workers.values()), 1)))
         names, owner, slots = assign_bodies(n, workers, offset)

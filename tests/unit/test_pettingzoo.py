@@ -30,6 +30,7 @@ def two_team_pattern(rng: np.random.Generator) -> np.ndarray:
         (WorldConfig(k=2, max_steps=60), None),
         (WorldConfig(k=1, n_teams=2, max_steps=40), two_team_pattern),
         (WorldConfig(k=1, max_steps=30), line_pattern),
+        (WorldConfig(k=1, max_steps=30, commit_on="enter"), line_pattern),
     ],
 )
 def test_parallel_api_test_passes(config: WorldConfig, pattern: object) -> None:
@@ -67,7 +68,7 @@ def test_seeded_reset_is_reproducible() -> None:
 
 
 def test_committed_agents_leave_after_their_terminal_step() -> None:
-    env = MapfParallelEnv(WorldConfig(k=1, max_steps=50), line_pattern, seed=0)
+    env = MapfParallelEnv(WorldConfig(k=1, max_steps=50, commit_on="enter"), line_pattern, seed=0)
     env.reset(options={"positions": np.array([[0, 1], [0, 2]])})
     assert env.agents == ["agent_0", "agent_1"]
     obs, rew, term, trunc, _ = env.step({"agent_0": 3, "agent_1": STAY})  # agent_0 goes left
@@ -79,6 +80,21 @@ def test_committed_agents_leave_after_their_terminal_step() -> None:
     obs, rew, term, trunc, _ = env.step({"agent_1": RIGHT})  # covers the last goal
     assert set(obs) == {"agent_1"} and term == {"agent_1": True}
     assert env.agents == []
+
+
+def test_under_stay_an_agent_commits_by_staying_on_its_goal() -> None:
+    env = MapfParallelEnv(WorldConfig(k=1, max_steps=50), line_pattern, seed=0,
+                          render_mode="ansi")
+    env.reset(options={"positions": np.array([[0, 1], [0, 2]])})
+    _, rew, term, _, _ = env.step({"agent_0": 3, "agent_1": STAY})  # onto (0, 0): no commit
+    assert env.render() == "+.0o"
+    assert term == {"agent_0": False, "agent_1": False}
+    assert rew == pytest.approx({"agent_0": -0.05, "agent_1": -0.05})
+    _, rew, term, _, _ = env.step({"agent_0": STAY, "agent_1": STAY})
+    assert term == {"agent_0": True, "agent_1": False}
+    assert rew == pytest.approx({"agent_0": 10.0, "agent_1": -0.05})
+    assert env.agents == ["agent_1"]
+    assert env.render() == "*.0o"
 
 
 def test_truncation_at_max_steps() -> None:
@@ -99,7 +115,7 @@ def test_uncommitted_agents_terminate_when_all_goals_are_covered() -> None:
         g[0, 0] = True
         return g
 
-    env = MapfParallelEnv(WorldConfig(k=1), one_goal, seed=0, n_agents=2)
+    env = MapfParallelEnv(WorldConfig(k=1, commit_on="enter"), one_goal, seed=0, n_agents=2)
     env.reset(options={"positions": np.array([[0, 1], [0, 2]])})
     _, _, term, trunc, _ = env.step({"agent_0": 3, "agent_1": STAY})
     assert term == {"agent_0": True, "agent_1": True}
@@ -111,7 +127,7 @@ def test_render_ansi_and_bad_mode() -> None:
     env = MapfParallelEnv(WorldConfig(k=1), line_pattern, seed=0, render_mode="ansi")
     text = env.render()
     assert isinstance(text, str) and len(text) == 4
-    assert text.count("0") == 2
+    assert text.count("0") + text.count("+") == 2  # + = standing on a goal, not committed
     assert MapfParallelEnv(WorldConfig(k=1), line_pattern, seed=0).render() is None
     with pytest.raises(ValueError):
         MapfParallelEnv(WorldConfig(k=1), line_pattern, render_mode="human")

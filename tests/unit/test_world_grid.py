@@ -13,7 +13,7 @@ Cells = list[tuple[int, int]]
 
 def world(
     shape: tuple[int, int], agents: Cells, goals: Cells = [], obstacles: Cells = [],  # noqa: B006
-    seed: int = 0, **cfg: float,
+    seed: int = 0, **cfg: float | str,
 ) -> GridWorld:
     """A single-team world with agents at `agents` (in order) and goals at `goals`."""
     g = np.zeros(shape, dtype=bool)
@@ -159,7 +159,8 @@ def test_no_two_agents_share_a_cell_random_property() -> None:
 
 
 def test_commit_on_own_goal_reward_and_permanence() -> None:
-    w = world((3, 3), [(0, 0), (2, 2)], goals=[(0, 1), (1, 1)], commit_reward=7.0, step_penalty=0.5)
+    w = world((3, 3), [(0, 0), (2, 2)], goals=[(0, 1), (1, 1)], commit_reward=7.0, step_penalty=0.5,
+              commit_on="enter")
     r = w.step(act(RIGHT, STAY))
     assert r.rewards.dtype == np.float32
     assert r.rewards.tolist() == [7.0, -0.5]
@@ -185,7 +186,7 @@ def test_agent_starting_on_goal_commits_when_it_stays() -> None:
 
 
 def test_passing_over_a_goal_commits_and_stops() -> None:
-    w = world((1, 4), [(0, 0)], goals=[(0, 1), (0, 3)])
+    w = world((1, 4), [(0, 0)], goals=[(0, 1), (0, 3)], commit_on="enter")
     w.step(act(RIGHT))
     w.step(act(RIGHT))
     assert tuple(w.positions[0]) == (0, 1)
@@ -204,7 +205,7 @@ def test_other_teams_goal_does_not_commit() -> None:
     goals = np.full((1, 4), -1)
     goals[0, 1] = 1  # team 1's goal
     goals[0, 3] = 0
-    w = GridWorld(WorldConfig(k=1, n_teams=2), seed=0)
+    w = GridWorld(WorldConfig(k=1, n_teams=2, commit_on="enter"), seed=0)
     w.reset(goals, n_agents=[1, 1], positions=np.array([[0, 0], [0, 2]]))
     assert w.teams.tolist() == [0, 1]
     r = w.step(act(RIGHT, STAY))  # team 0 agent steps on team 1's goal
@@ -219,14 +220,14 @@ def test_other_teams_goal_does_not_commit() -> None:
 
 
 def test_done_when_all_goals_covered_not_truncated() -> None:
-    w = world((1, 5), [(0, 0), (0, 4), (0, 2)], goals=[(0, 1)], max_steps=5)
+    w = world((1, 5), [(0, 0), (0, 4), (0, 2)], goals=[(0, 1)], max_steps=5, commit_on="enter")
     r = w.step(act(RIGHT, STAY, STAY))
     assert r.done and not r.truncated
     assert w.completion() == 1.0
 
 
 def test_done_when_all_agents_committed_with_goals_left() -> None:
-    w = world((1, 5), [(0, 0)], goals=[(0, 1), (0, 3)], max_steps=5)
+    w = world((1, 5), [(0, 0)], goals=[(0, 1), (0, 3)], max_steps=5, commit_on="enter")
     r = w.step(act(RIGHT))
     assert r.done and not r.truncated
     assert w.completion() == 0.5
@@ -242,7 +243,7 @@ def test_truncated_exactly_at_max_steps() -> None:
 
 
 def test_commit_on_last_step_is_not_truncated() -> None:
-    w = world((1, 3), [(0, 0)], goals=[(0, 1)], max_steps=1)
+    w = world((1, 3), [(0, 0)], goals=[(0, 1)], max_steps=1, commit_on="enter")
     r = w.step(act(RIGHT))
     assert r.done and not r.truncated
 

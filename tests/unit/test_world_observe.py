@@ -27,8 +27,9 @@ def world(
     obstacles: np.ndarray | None = None,
     k: int = 1,
     n_teams: int = 1,
+    commit_on: str = "stay",
 ) -> tuple[GridWorld, Observation]:
-    w = GridWorld(WorldConfig(k=k, n_teams=n_teams, max_steps=1000), seed=0)
+    w = GridWorld(WorldConfig(k=k, n_teams=n_teams, max_steps=1000, commit_on=commit_on), seed=0)
     n = len(agents) if n_agents is None else n_agents
     obs = w.reset(goals, n_agents=n, obstacles=obstacles, positions=np.array(agents))
     return w, obs
@@ -103,7 +104,7 @@ def test_own_agents_channel_includes_self_and_committed() -> None:
 def test_goal_channel_shows_uncovered_goals_only() -> None:
     goals = np.zeros((4, 4), dtype=bool)
     goals[0, 1] = goals[2, 2] = goals[3, 3] = True
-    w, obs = world(goals, [(1, 1), (0, 0)])
+    w, obs = world(goals, [(1, 1), (0, 0)], commit_on="enter")
     assert cur(obs, 0, GOAL) == [[0, 1, 0], [0, 0, 0], [0, 0, 1]]
     assert cur(obs, 1, GOAL) == [[0, 0, 0], [0, 0, 1], [0, 0, 0]]
     obs = w.step(np.array([STAY, RIGHT])).obs  # agent 1 covers (0, 1)
@@ -175,7 +176,7 @@ def test_returned_observations_are_independent_arrays() -> None:
 def test_features_one_hot_reward_position_goals() -> None:
     goals = np.zeros((5, 9), dtype=bool)
     goals[0, 0] = goals[0, 1] = goals[4, 8] = True
-    w, obs = world(goals, [(0, 2), (4, 0), (1, 1)], k=1)
+    w, obs = world(goals, [(0, 2), (4, 0), (1, 1)], k=1, commit_on="enter")
     f = obs.features
     assert f[:, :5].tolist() == [[1, 0, 0, 0, 0]] * 3  # STAY at reset
     assert f[:, 5].tolist() == [0, 0, 0]
