@@ -109,12 +109,13 @@ def run(
     seed: int = 0,
     repeats: int = 5,
     baseline_steps: int = 3,
-) -> dict[str, float | int | list[float]]:
+    commit_on: str = "stay",
+) -> dict[str, float | int | str | list[float]]:
     """Step+observe throughput of GridWorld (median over `repeats` runs of `steps` random-action
     steps) and its ratio to NaiveWorld measured over `baseline_steps` steps in the same run."""
     rng = np.random.default_rng(seed)
     goals = random_goals(rng, size, agents)
-    world = GridWorld(WorldConfig(k=k, max_steps=steps + 1), seed=seed)
+    world = GridWorld(WorldConfig(k=k, max_steps=steps + 1, commit_on=commit_on), seed=seed)
     actions = rng.integers(0, N_ACTIONS, size=(steps, agents))
     world.reset(goals)
     for a in actions[: min(steps, 10)]:  # warm-up: caches, allocator
@@ -140,6 +141,7 @@ def run(
         "k": k,
         "steps": steps,
         "repeats": repeats,
+        "commit_on": commit_on,
         "agent_steps_per_s": rate,
         "step_ms": 1e3 * agents / rate,
         "runs_agent_steps_per_s": rates,
@@ -150,5 +152,6 @@ def run(
 
 
 if __name__ == "__main__":
-    kwargs = {key: int(val) for key, val in (arg.split("=", 1) for arg in sys.argv[1:])}
+    pairs = [arg.split("=", 1) for arg in sys.argv[1:]]
+    kwargs: dict = {key: (val if key == "commit_on" else int(val)) for key, val in pairs}
     print(json.dumps(run(**kwargs), indent=1))

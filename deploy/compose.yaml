@@ -24,6 +24,7 @@ x-mapf-env: &mapf-env
   # Every service of a run must get the same preset and overrides.
   MAPF_PRESET: ${MAPF_PRESET:-small}
   MAPF_PRESET_OVERRIDES:
+  MAPF_COMMIT_ON:
   MAPF_METRICS_INTERVAL_S: ${MAPF_METRICS_INTERVAL_S:-5}
   MAPF_MAX_MESSAGE_BYTES: ${MAPF_MAX_MESSAGE_BYTES:-67108864}
   MAPF_LOG_LEVEL: ${MAPF_LOG_LEVEL:-INFO}

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import Field, ValidationError, ValidationInfo, field_validator
 
@@ -44,6 +44,8 @@ class PresetSettings(ServiceSettings):
     """
 
     preset_overrides: dict[str, Any] = Field(default_factory=dict)
+    # The commit rule (DESIGN §3), on top of the preset and its overrides; None: theirs.
+    commit_on: Literal["stay", "enter"] | None = None
 
     @field_validator("preset_overrides")
     @classmethod
@@ -63,7 +65,8 @@ class PresetSettings(ServiceSettings):
     def train_config(self) -> TrainConfig:
         """The preset with the overrides applied (validated at load time)."""
         base = get_preset(self.preset).model_dump()
-        return TrainConfig.model_validate({**base, **self.preset_overrides})
+        rule = {} if self.commit_on is None else {"commit_on": self.commit_on}
+        return TrainConfig.model_validate({**base, **self.preset_overrides, **rule})
 
 
 class TorchSettings(PresetSettings):

@@ -6,6 +6,8 @@ import argparse
 import json
 from typing import Any
 
+from mapf.world.grid import COMMIT_RULES
+
 
 def add_parser(sub: Any) -> None:
     p = sub.add_parser("bench", help="benchmarks (last line: one JSON object)")
@@ -16,6 +18,7 @@ def add_parser(sub: Any) -> None:
     w.add_argument("--k", type=int, default=6)
     w.add_argument("--steps", type=int, default=200)
     w.add_argument("--seed", type=int, default=0)
+    w.add_argument("--commit-on", choices=COMMIT_RULES, default="stay")
     w.set_defaults(func=run_world)
 
     r = which.add_parser("replay", help="replay service insert/sample transitions/s over zenoh "
@@ -55,7 +58,8 @@ def _positive(args: argparse.Namespace, *names: str) -> None:
 def run_world(args: argparse.Namespace) -> int:
     from bench.world import run
 
-    result = run(size=args.size, agents=args.agents, k=args.k, steps=args.steps, seed=args.seed)
+    result = run(size=args.size, agents=args.agents, k=args.k, steps=args.steps, seed=args.seed,
+                 commit_on=args.commit_on)
     print(json.dumps(result))
     return 0
 

@@ -41,6 +41,9 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--commit-on", choices=COMMIT_RULES, default=None,
                    help="commit rule (default: the run's own; stay without RUN_DIR)")
     p.add_argument("--json", type=Path, default=None, help="write the summary here")
+    p.add_argument("--target", type=Path, default=None,
+                   help="θ⁻ file for the learned policy (default RUN_DIR/target.pt), e.g. a "
+                        "snapshot RUN_DIR/snapshots/target-015.1min.pt")
     p.add_argument("--gif", type=Path, default=None, help="write the first episode as a GIF")
     p.add_argument("--plot", type=Path, default=None, help="completion-over-time PNG")
     p.set_defaults(func=run)
@@ -85,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
     pattern = PatternSpec(shape=args.shape, text=args.text, file=args.pattern_file)
     fixed = pattern.label != "random"
     episodes = args.episodes or (3 if fixed else (cfg.eval_episodes if cfg else 100))
-    policy = make_policy(args.policy, args.seed, args.run_dir, cfg)
+    policy = make_policy(args.policy, args.seed, args.run_dir, cfg, args.target)
 
     def on_episode(i: int, r: EpisodeResult) -> None:
         print(f"episode {i + 1}/{episodes}: completion {r.completion:.3f} "

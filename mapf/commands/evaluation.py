@@ -64,11 +64,14 @@ class PatternSpec:
                                                                    goals_range[0])
 
 
-def load_target(run_dir: Path) -> tuple[torch.Tensor, NetSpec, dict[str, Any]]:
-    """θ⁻ and its network shape, as written by training."""
-    path = Path(run_dir) / "target.pt"
+def load_target(
+    run_dir: Path, target: Path | None = None
+) -> tuple[torch.Tensor, NetSpec, dict[str, Any]]:
+    """θ⁻ and its network shape, as written by training: RUN_DIR/target.pt, or `target`
+    (a snapshot such as RUN_DIR/snapshots/target-015.1min.pt)."""
+    path = Path(target) if target is not None else Path(run_dir) / "target.pt"
     if not path.is_file():
-        raise FileNotFoundError(f"no trained θ⁻ in {run_dir} (missing target.pt)")
+        raise FileNotFoundError(f"no trained θ⁻ at {path}")
     data = torch.load(path, map_location="cpu")
     spec = NetSpec(int(data["spec"]["obs_dim"]), int(data["spec"]["n_actions"]),
                    tuple(int(h) for h in data["spec"]["hidden"]))
@@ -85,12 +88,16 @@ def load_slots(run_dir: Path, spec: NetSpec, n_slots: int) -> SlotEnsemble:
     return ensemble
 
 
-def make_policy(name: str, seed: int, run_dir: Path | None, cfg: TrainConfig | None) -> Policy:
-    """learned (θ⁻), slots (the team's own networks), or a baseline by name."""
+def make_policy(
+    name: str, seed: int, run_dir: Path | None, cfg: TrainConfig | None,
+    target: Path | None = None,
+) -> Policy:
+    """learned (θ⁻, or the snapshot `target`), slots (the team's own networks), or a
+    baseline by name."""
     if name in ("learned", "slots"):
         if run_dir is None or cfg is None:
             raise ValueError(f"--policy {name} needs RUN_DIR (or --policy random|greedy|oracle)")
-        flat, spec, _ = load_target(run_dir)
+        flat, spec, _ = load_target(run_dir, target)
         if name == "slots":
             return SlotsPolicy(load_slots(run_dir, spec, cfg.slots))
         return LearnedPolicy(flat, spec, seed=seed)

@@ -26,11 +26,14 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--size", type=int, default=150)
     p.add_argument("--steps", type=int, default=500)
     p.add_argument("--agents", default="x=550", help="NAME=N pairs; other shapes get |P| agents")
-    p.add_argument("--episodes", type=int, default=1)
+    p.add_argument("--episodes", type=int, default=3, help="seeded episodes per cell (mean)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--commit-on", choices=COMMIT_RULES, default=None,
                    help="commit rule (default: the run's own)")
     p.add_argument("--out", type=Path, default=None, help="directory for JSON and GIFs")
+    p.add_argument("--target", type=Path, default=None,
+                   help="θ⁻ file for the learned policy (default RUN_DIR/target.pt), e.g. a "
+                        "snapshot RUN_DIR/snapshots/target-015.1min.pt")
     p.set_defaults(func=run)
 
 
@@ -52,11 +55,11 @@ def run(args: argparse.Namespace) -> int:
     rule = commit_rule(args.commit_on, cfg)
     if args.out:
         args.out.mkdir(parents=True, exist_ok=True)
-    table: dict[str, dict[str, float]] = {}
+    table: dict[str, dict[str, dict[str, Any]]] = {}
     for shape in shapes:
         for name in policies:
             started = time.monotonic()
-            policy = make_policy(name, args.seed, args.run_dir, cfg)
+            policy = make_policy(name, args.seed, args.run_dir, cfg, args.target)
             gif = args.out / f"{shape}_{name}.gif" if args.out and name == "learned" else None
             summary, _ = evaluate(
                 policy, PatternSpec(shape=shape), size=args.size, k=cfg.k, steps=args.steps,
@@ -64,16 +67,40 @@ def run(args: argparse.Namespace) -> int:
                 goals_range=default_goals_range(cfg, args.size), agents=agents.get(shape),
                 gif=gif, commit_on=rule,
             )
-            table.setdefault(shape, {})[name] = round(summary["completion"], 4)
+            table.setdefault(shape, {})[name] = summary
             print(f"{shape:8s} {name:8s} completion {summary['completion']:.3f} "
                   f"({summary['agents']:.0f} agents, {summary['goals']:.0f} goals, "
                   f"{time.monotonic() - started:.0f} s)", file=sys.stderr, flush=True)
             if args.out:
                 (args.out / f"{shape}_{name}.json").write_text(json.dumps(summary, indent=2))
+    print_table(table, policies)
+    completion = {shape: {name: round(row[name]["completion"], 4) for name in row}
+                  for shape, row in table.items()}
+    steps = {shape: {f"{name}_steps_to_{level}": row[name][f"steps_to_{level}"]
+                     for name in row for level in (85, 100)} for shape, row in table.items()}
+    print(json.dumps({"size": args.size, "steps": args.steps, "episodes": args.episodes,
+                      "commit_on": rule, "completion": completion, "steps_to": steps}))
+    return 0
+
+
+def _steps(value: float | None) -> str:
+    return "—" if value is None else f"{value:.0f}"
+
+
+def print_table(table: dict[str, dict[str, dict[str, Any]]], policies: list[str]) -> None:
+    """Completion per shape and policy, learned ÷ oracle, and steps to 85 % / 100 %."""
+    ratio = "learned" in policies and "oracle" in policies
     header = "shape     " + "".join(f"{p:>9s}" for p in policies)
+    header += "  ÷oracle" if ratio else ""
+    header += "".join(f"  {p} s85/s100" for p in ("learned", "oracle") if p in policies)
     print(header)
     for shape, row in table.items():
-        print(f"{shape:10s}" + "".join(f"{row[p]:9.3f}" for p in policies))
-    print(json.dumps({"size": args.size, "steps": args.steps, "commit_on": rule,
-                      "completion": table}))
-    return 0
+        line = f"{shape:10s}" + "".join(f"{row[p]['completion']:9.3f}" for p in policies)
+        if ratio:
+            oracle = row["oracle"]["completion"]
+            line += f"{row['learned']['completion'] / oracle if oracle else float('nan'):9.3f}"
+        for p in ("learned", "oracle"):
+            if p in policies:
+                cell = f"{_steps(row[p]['steps_to_85'])}/{_steps(row[p]['steps_to_100'])}"
+                line += f"  {cell:>{len(p) + 10}s}"
+        print(line)

@@ -12,9 +12,10 @@ from typing import Any
 
 import torch
 
+from mapf.commands import zero_shot
 from mapf.commands.final_eval import final_evaluation
 from mapf.commands.progress import Progress
-from mapf.commands.zero_shot import ZeroShotProbe, probe_metrics
+from mapf.commands.zero_shot import ProbeClock, ZeroShotProbe
 from mapf.learn.presets import TrainConfig, get_preset
 from mapf.learn.runner import LocalRunner
 from mapf.rundir import RunDir, load_settings
@@ -38,8 +39,7 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--threads", type=int, default=None,
                    help="torch threads (default: torch's; use 1 when sharing the cores)")
     p.add_argument("--no-eval", action="store_true", help="skip the final evaluation")
-    p.add_argument("--zero-shot-every", type=float, default=3.0, metavar="MIN",
-                   help="evaluate θ⁻ on x at 150×150 (550 agents) every MIN minutes; 0 = never")
+    zero_shot.add_argument(p)
     p.set_defaults(func=run)
 
 
@@ -65,8 +65,7 @@ def check_device(device: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.zero_shot_every < 0:
-        raise ValueError(f"--zero-shot-every must be >= 0 minutes, got {args.zero_shot_every}")
+    ProbeClock(args.zero_shot_every, 0.0)  # a bad value stops here, before training
     if not args.local:
         raise ValueError("distributed training runs with `mapf up`; use `mapf train --local` here")
     check_device(args.device)
@@ -113,8 +112,7 @@ def train_loop(
     deadline = time.monotonic() + minutes * 60 if minutes else None
     start, steps0, updates0 = time.monotonic(), runner.env_steps, runner.updates
     progress = Progress(total=cfg.episodes, start=runner.episode)
-    probe = ZeroShotProbe()
-    next_probe = start + zero_shot_every * 60 if zero_shot_every > 0 else None
+    probe, clock = ZeroShotProbe(), ProbeClock(zero_shot_every, start)
     try:
         while runner.episode < cfg.episodes and not stop["now"]:
             if deadline is not None and time.monotonic() >= deadline:
@@ -128,9 +126,8 @@ def train_loop(
             progress.update(metrics)
             if runner.episode % cfg.checkpoint_every == 0:
                 save(runner, run_dir)
-            if next_probe is not None and time.monotonic() >= next_probe:
+            if clock.due(time.monotonic()):
                 log_probe(runner, run_dir, probe, start)
-                next_probe = time.monotonic() + zero_shot_every * 60
     finally:
         progress.close()
         signal.signal(signal.SIGINT, old[0])
@@ -144,14 +141,15 @@ def train_loop(
 
 def log_probe(runner: LocalRunner, run_dir: RunDir, probe: ZeroShotProbe, start: float) -> None:
     """One zero-shot record (θ⁻ as it is now) in metrics.jsonl and TensorBoard, and a line."""
-    summary = probe.learned(runner.target_flat(), runner.cfg)
-    record = {"episode": runner.episode, "env_steps": runner.env_steps,
-              "wall_s": time.monotonic() - start, "target_version": runner.team.target_version,
-              **probe_metrics(probe, summary)}
+    record = probe.record(
+        runner.target_flat(), runner.cfg, episode=runner.episode, env_steps=runner.env_steps,
+        wall_s=time.monotonic() - start, target_version=runner.team.target_version,
+    )
+    # θ⁻ as probed, so any point of the curve can be evaluated later (`--target`).
+    record["snapshot"] = f"snapshots/target-{record['wall_s'] / 60:05.1f}min.pt"
+    save_target(run_dir.path, runner, record["snapshot"])
     run_dir.log(record, runner.env_steps)
-    print(f"zero-shot {probe.shape} {probe.size}x{probe.size} ({probe.agents} agents) at "
-          f"{record['wall_s'] / 60:.1f} min, env step {runner.env_steps}: completion "
-          f"{summary['completion']:.3f}", flush=True)
+    print(probe.describe(record), flush=True)
 
 
 def save(runner: LocalRunner, run_dir: RunDir) -> None:
@@ -159,9 +157,11 @@ def save(runner: LocalRunner, run_dir: RunDir) -> None:
     save_target(run_dir.path, runner)
 
 
-def save_target(path: Path, runner: LocalRunner) -> None:
-    """θ⁻ with its network shape: everything `mapf eval` needs."""
-    tmp = path / "target.pt.tmp"
+def save_target(path: Path, runner: LocalRunner, name: str = "target.pt") -> None:
+    """θ⁻ with its network shape: everything `mapf eval` needs (atomically, as `name`)."""
+    final = path / name
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp = final.with_name(final.name + ".tmp")
     torch.save(
         {
             "flat": runner.target_flat(),
@@ -176,4 +176,4 @@ def save_target(path: Path, runner: LocalRunner) -> None:
         },
         tmp,
     )
-    tmp.replace(path / "target.pt")
+    tmp.replace(final)

@@ -12,11 +12,13 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
+from mapf.commands import zero_shot
 from mapf.commands.final_eval import final_evaluation
 from mapf.commands.launcher import STOP_WAIT_S, Child, Launcher
 from mapf.commands.monitor import Monitor
 from mapf.commands.progress import Progress
 from mapf.commands.up_plan import TEAM, Plan, make_plan
+from mapf.commands.zero_shot import ProbeClock, ZeroShotProbe
 from mapf.rundir import RunDir
 from mapf.wire.keys import ENV_WORKER
 from mapf.wire.session import Router, SessionError, open_session
@@ -56,6 +58,7 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override any preset field, e.g. --set lr=1e-3")
     p.add_argument("--no-eval", action="store_true", help="skip the final evaluation")
+    zero_shot.add_argument(p)
     p.set_defaults(func=run)
 
 
@@ -95,14 +98,17 @@ def describe_exit(child: Child) -> str:
 
 def run(args: argparse.Namespace) -> int:
     plan = make_plan(args)
+    ProbeClock(args.zero_shot_every, 0.0)  # a bad value stops here, before anything starts
     stopper = Stopper()
     try:
-        return up(plan, args.no_eval, args.minutes, stopper)
+        return up(plan, args.no_eval, args.minutes, stopper, args.zero_shot_every)
     finally:
         stopper.restore()
 
 
-def up(plan: Plan, no_eval: bool, minutes: float | None, stopper: Stopper) -> int:
+def up(
+    plan: Plan, no_eval: bool, minutes: float | None, stopper: Stopper, zero_shot_every: float
+) -> int:
     """Start, supervise, stop (always, in reverse order of starting), then evaluate."""
     with ExitStack() as stack:
         router = open_router(plan.listen)  # first: a taken port fails before anything starts
@@ -118,7 +124,7 @@ def up(plan: Plan, no_eval: bool, minutes: float | None, stopper: Stopper) -> in
         stack.callback(monitor.close)
         launcher = Launcher(run_dir.path / "logs")
         stack.callback(shut_down, launcher, monitor)  # runs first, also on a crash
-        failure = supervise(plan, launcher, monitor, stopper, minutes)
+        failure = supervise(plan, launcher, monitor, stopper, minutes, zero_shot_every)
     if failure is not None:
         print(f"mapf up: {failure}", file=sys.stderr)
         return 1
@@ -137,7 +143,8 @@ def up(plan: Plan, no_eval: bool, minutes: float | None, stopper: Stopper) -> in
 
 
 def supervise(
-    plan: Plan, launcher: Launcher, monitor: Monitor, stopper: Stopper, minutes: float | None
+    plan: Plan, launcher: Launcher, monitor: Monitor, stopper: Stopper, minutes: float | None,
+    zero_shot_every: float,
 ) -> str | None:
     """Start every service, wait for them, train; a failure message if a child died."""
     for s in plan.services:
@@ -148,7 +155,7 @@ def supervise(
     if failure is not None or stopper.reason is not None:
         return failure
     monitor.fetch_target()  # θ⁻ version 0 at once: target.pt exists from the start
-    failure = train(plan, launcher, monitor, stopper, minutes)
+    failure = train(plan, launcher, monitor, stopper, minutes, zero_shot_every)
     if failure is None:
         monitor.fetch_target()  # the newest θ⁻, before the averager goes
     return failure
@@ -187,11 +194,15 @@ def wait_until_up(launcher: Launcher, monitor: Monitor, stopper: Stopper) -> str
 
 
 def train(
-    plan: Plan, launcher: Launcher, monitor: Monitor, stopper: Stopper, minutes: float | None
+    plan: Plan, launcher: Launcher, monitor: Monitor, stopper: Stopper, minutes: float | None,
+    zero_shot_every: float,
 ) -> str | None:
-    """Progress until the budget, the episodes, a signal or ctl/stop; a message on a crash."""
+    """Progress until the budget, the episodes, a signal or ctl/stop; a message on a crash.
+    The zero-shot probe runs here, on the newest θ⁻, every `zero_shot_every` minutes."""
     monitor.start_clock()
-    deadline = time.monotonic() + minutes * 60 if minutes else None
+    start = time.monotonic()
+    deadline = start + minutes * 60 if minutes else None
+    probe, clock = ZeroShotProbe(), ProbeClock(zero_shot_every, start)
     progress = Progress(total=plan.cfg.episodes)
     envs = [c for c in launcher.children if c.spec.service == ENV_WORKER]
     reason: str | None = None
@@ -203,12 +214,25 @@ def train(
                 if not (c in envs and c.popen.returncode == 0):  # an env done with its episodes
                     return describe_exit(c)
             reason = stop_reason(plan, monitor, stopper, deadline, envs)
+            if reason is None and clock.due(time.monotonic()):
+                log_probe(monitor, probe, start)
             if reason is None:
                 time.sleep(POLL_S)
     finally:
         progress.close()
     print(f"mapf up: stopping ({reason})", flush=True)
     return None
+
+
+def log_probe(monitor: Monitor, probe: ZeroShotProbe, start: float) -> None:
+    """One zero-shot record of the newest θ⁻ in metrics.jsonl and TensorBoard, and a line."""
+    env_steps = int(monitor.total(ENV_WORKER, "env_steps"))
+    record = probe.record(
+        monitor.ensure_target(), monitor.cfg, episode=monitor.episodes, env_steps=env_steps,
+        wall_s=time.monotonic() - start, target_version=monitor.target_version,
+    )
+    monitor.run_dir.log(record, env_steps)
+    print(probe.describe(record), flush=True)
 
 
 def stop_reason(

@@ -44,10 +44,41 @@ class ZeroShotProbe:
         return summary
 
 
-def probe_metrics(probe: ZeroShotProbe, summary: dict[str, Any]) -> dict[str, Any]:
-    """The metrics.jsonl / TensorBoard fields of one probe: `zero_shot/x150/completion`, …."""
-    base = f"zero_shot/{probe.label}"
-    return {
-        f"{base}/completion": summary["completion"],
-        f"{base}/steps_to_85": summary["steps_to_85"],
-    }
+    def record(
+        self, target_flat: torch.Tensor, cfg: TrainConfig, **context: Any
+    ) -> dict[str, Any]:
+        """One metrics.jsonl / TensorBoard record: `context` (episode, env_steps, wall_s, …)
+        and `zero_shot/x150/completion` and `…/steps_to_85` of θ⁻ as it is now."""
+        summary = self.learned(target_flat, cfg)
+        base = f"zero_shot/{self.label}"
+        return {**context, f"{base}/completion": summary["completion"],
+                f"{base}/steps_to_85": summary["steps_to_85"]}
+
+    def describe(self, record: dict[str, Any]) -> str:
+        """The progress line of a record."""
+        return (f"zero-shot {self.shape} {self.size}x{self.size} ({self.agents} agents) at "
+                f"{record['wall_s'] / 60:.1f} min, env step {record['env_steps']}: completion "
+                f"{record[f'zero_shot/{self.label}/completion']:.3f}")
+
+
+def add_argument(parser: Any) -> None:
+    """`--zero-shot-every MIN`, the same for `mapf train` and `mapf up`."""
+    parser.add_argument("--zero-shot-every", type=float, default=3.0, metavar="MIN",
+                        help="evaluate θ⁻ on x at 150×150 (550 agents) every MIN minutes and "
+                             "log it (zero_shot/x150/*); 0 = never")
+
+
+class ProbeClock:
+    """When the next probe is due: every `minutes` (never if 0), from `start` on."""
+
+    def __init__(self, minutes: float, start: float) -> None:
+        if minutes < 0:
+            raise ValueError(f"--zero-shot-every must be >= 0 minutes, got {minutes}")
+        self.every_s = minutes * 60
+        self.next = start + self.every_s if minutes > 0 else None
+
+    def due(self, now: float) -> bool:
+        if self.next is None or now < self.next:
+            return False
+        self.next = now + self.every_s
+        return True

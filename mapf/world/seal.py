@@ -117,32 +117,50 @@ class FillOrder:
 
     def __init__(self, depth: np.ndarray) -> None:
         self.depth = depth
-        reachable = depth <= depth.size
-        self.top = int(depth[reachable].max(initial=0))
-        # up[d][c] / down[d][c]: the neighbour of c in direction d is one level deeper / higher.
-        self.up = [(_shift(depth, dr, dc, -1) == depth + 1) & reachable for dr, dc in _FOUR]
-        self.down = [(_shift(depth, dr, dc, -1) == depth - 1) & reachable for dr, dc in _FOUR]
-        self.levels = [depth == level for level in range(self.top + 1)]
+        self.shape = depth.shape
+        flat = depth.reshape(-1)
+        reachable = flat <= flat.size
+        self.top = int(flat[reachable].max(initial=0))
+        self.level_cells = [np.flatnonzero(flat == level) for level in range(self.top + 1)]
+        local = np.zeros(flat.size, dtype=np.int64)  # index of a cell within its level
+        for cells in self.level_cells:
+            local[cells] = np.arange(cells.size)
+        # Every (child, parent) pair of neighbours one level apart, grouped by child level.
+        h, w = self.shape
+        idx = np.arange(flat.size).reshape(self.shape)
+        child_list, parent_list = [], []
+        for dr, dc in _FOUR:
+            nb = _shift(idx, dr, dc, -1).reshape(-1)
+            ok = (nb >= 0) & reachable & (flat[np.maximum(nb, 0)] == flat - 1)
+            child_list.append(np.flatnonzero(ok))
+            parent_list.append(nb[ok])
+        child, parent = np.concatenate(child_list), np.concatenate(parent_list)
+        order = np.argsort(flat[child], kind="stable")
+        self.child, self.parent = child[order], parent[order]
+        bounds = np.searchsorted(flat[self.child], np.arange(self.top + 2))
+        self.pairs = [slice(int(bounds[level]), int(bounds[level + 1]))
+                      for level in range(self.top + 1)]
+        self.child_local, self.parent_local = local[self.child], local[self.parent]
 
     def committable(self, open_goals: np.ndarray, free: np.ndarray) -> np.ndarray:
         """`open_goals` whose turn has come, given the `free` cells (not blocked for good)."""
-        reached = self.levels[0] & free
-        parents = np.zeros(free.shape, dtype=np.int8)
-        for level in range(1, self.top + 1):
-            count = np.zeros(free.shape, dtype=np.int8)
-            for (dr, dc), is_down in zip(_FOUR, self.down, strict=True):
-                count += _shift(reached, dr, dc, False) & is_down
-            at = self.levels[level] & free
-            parents[at] = count[at]
-            reached |= at & (count > 0)
-        behind = open_goals & (self.depth <= self.top)
-        for level in range(self.top - 1, -1, -1):
-            up = np.zeros_like(behind)
-            for (dr, dc), is_up in zip(_FOUR, self.up, strict=True):
-                up |= _shift(behind, dr, dc, False) & is_up
-            behind |= self.levels[level] & free & up
+        free_f, open_f = free.reshape(-1), open_goals.reshape(-1)
+        reached = np.zeros(free_f.size, dtype=bool)
+        parents = np.zeros(free_f.size, dtype=np.int64)
+        reached[self.level_cells[0]] = free_f[self.level_cells[0]]
+        for level in range(1, self.top + 1):  # parents counted level by level, outward
+            cells, pairs = self.level_cells[level], self.pairs[level]
+            ok = reached[self.parent[pairs]]
+            count = np.bincount(self.child_local[pairs][ok], minlength=cells.size)
+            parents[cells] = count
+            reached[cells] = free_f[cells] & (count > 0)
+        behind = open_f & (self.depth.reshape(-1) <= self.top)
+        for level in range(self.top - 1, -1, -1):  # open goals in the cone, inward to out
+            cells, pairs = self.level_cells[level], self.pairs[level + 1]
+            hit = behind[self.child[pairs]]
+            up = np.bincount(self.parent_local[pairs][hit], minlength=cells.size) > 0
+            behind[cells] |= free_f[cells] & up
         at_risk = behind & reached & (parents == 1)
-        sole_parent = np.zeros_like(open_goals)
-        for (dr, dc), is_up in zip(_FOUR, self.up, strict=True):
-            sole_parent |= _shift(at_risk, dr, dc, False) & is_up
-        return open_goals & ~(sole_parent & reached)
+        sole_parent = np.zeros_like(reached)
+        sole_parent[self.parent[at_risk[self.child]]] = True
+        return open_goals & ~(sole_parent & reached).reshape(self.shape)

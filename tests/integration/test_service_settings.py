@@ -31,6 +31,7 @@ BAD = [  # service, variable, value, what the message must say
     ("agent_worker", "MAPF_CPUS", "0-x", "not a CPU list"),
     ("agent_worker", "MAPF_BATCHES_PER_QUERY", "0", "greater than or equal to 1"),
     ("agent_worker", "MAPF_PRESET", "huge", "unknown preset"),
+    ("env_worker", "MAPF_COMMIT_ON", "touch", "must be one of stay, enter"),
 ]
 
 
@@ -62,6 +63,9 @@ def test_defaults_load_and_overrides_apply(
     s = load_settings(cls)
     cfg = s.train_config()
     assert (cfg.name, cfg.target_every, cfg.seed) == ("tiny", 7, 3)
+    assert cfg.commit_on == "stay"
+    monkeypatch.setenv("MAPF_COMMIT_ON", "enter")  # on top of the overrides
+    assert load_settings(cls).train_config().commit_on == "enter"
     monkeypatch.setenv("MAPF_PRESET_OVERRIDES", '{"no_such_field": 1}')
     with pytest.raises(SettingsError, match="MAPF_PRESET_OVERRIDES: unknown preset field"):
         load_settings(cls)

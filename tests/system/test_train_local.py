@@ -73,6 +73,30 @@ def test_suite_and_slots_policy(tiny_run: Path) -> None:
     assert set(table["x"]) == {"learned", "slots", "random", "oracle"}
     assert table["house"]["oracle"] >= table["house"]["random"]
     assert all(0.0 <= v <= 1.0 for row in table.values() for v in row.values())
+    assert "÷oracle" in done.stdout and "oracle s85/s100" in done.stdout
+    last = json.loads(done.stdout.strip().splitlines()[-1])
+    assert last["commit_on"] == "stay" and "oracle_steps_to_100" in last["steps_to"]["x"]
+
+
+@pytest.mark.slow
+def test_zero_shot_probe_is_logged_during_training(tmp_path: Path) -> None:
+    out = tmp_path / "probe"
+    done = mapf("train", "--local", "--preset", "tiny", "--episodes", "40", "--no-eval",
+                "--zero-shot-every", "0.02", "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    records = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
+    probes = [r for r in records if "zero_shot/x150/completion" in r]
+    assert probes, "no zero-shot record in metrics.jsonl"
+    assert all(0.0 <= r["zero_shot/x150/completion"] <= 1.0 for r in probes)
+    assert [r["env_steps"] for r in probes] == sorted(r["env_steps"] for r in probes)
+    assert "zero-shot x 150x150 (550 agents)" in done.stdout
+    snapshot = out / probes[0]["snapshot"]
+    assert snapshot.is_file()
+    summary = tmp_path / "snap.json"
+    done = mapf("eval", str(out), "--target", str(snapshot), "--shape", "x", "--episodes", "1",
+                "--json", str(summary))
+    assert done.returncode == 0, done.stderr
+    assert 0.0 <= json.loads(summary.read_text())["completion"] <= 1.0
 
 
 @pytest.mark.slow
