@@ -157,9 +157,14 @@ def write_plot(curves: dict[str, list[EpisodeResult]], steps: int, path: Path, t
 
 
 def default_goals_range(cfg: TrainConfig | None, size: int) -> tuple[int, int]:
-    """Goal counts of held-out random patterns: the run's own, rescaled by area to `size`."""
+    """Goal counts of held-out random patterns: the run's own densities at `size`, or (without
+    a density range) its goal counts rescaled by area to `size`."""
     if cfg is None:
         hi = max(2, size * size // 24)
         return max(1, hi // 6), hi
+    if cfg.density_max is not None:  # training drew densities: so do the held-out patterns
+        area = size * size
+        hi = max(1, min(round(cfg.density_max * area), area // 2))
+        return min(max(cfg.goals_min, round(cfg.density_min * area)), hi), hi
     scale = (size / cfg.eval_size) ** 2
     return max(1, round(cfg.goals_min * scale)), max(1, round(cfg.goals_max * scale))

@@ -84,11 +84,15 @@ PRESETS: dict[str, TrainConfig] = {
         min_replay=200, target_every=200, eps_decay_episodes=60, episodes=120,
         checkpoint_every=50, eval_episodes=20,
     ),
-    # Chosen by measurement on 2 CPU cores (README "Presets", "Assumptions"): 8 slots train
-    # twice as many env steps per minute as 16 at equal or better completion; k=5 reached
-    # 0.868-0.879 held-out completion in 15 minutes where k=4 reached 0.834.
+    # Chosen by measurement on 2 CPU cores (docs/assumptions.md, docs/learning.md): 8 slots
+    # train twice as many env steps per minute as 16 at equal or better completion; k=5
+    # beat k=4 held out; the shallow-commit penalty and scale randomisation (side 16–48,
+    # 2–6 % goals, up to 20 % more bodies, 3 steps per side) lifted zero-shot x at 150×150
+    # from 0.645 to 0.891 in the screening runs.
     "small": TrainConfig(
-        name="small", k=5, size_min=16, size_max=28, goals_min=4, goals_max=32, max_steps=100,
+        name="small", k=5, size_min=16, size_max=48, goals_min=4, goals_max=200, max_steps=100,
+        density_min=0.02, density_max=0.06, extra_agents_max=0.2, steps_per_side=3.0,
+        shallow_commit_penalty=2.0,
         eval_size=24, slots=8, hidden=(128, 128), lr=5e-4, gamma=0.95, batch_size=32,
         replay_capacity=200_000, min_replay=2_000, target_every=500, eps_start=0.5,
         eps_end=0.01, eps_decay_episodes=250, episodes=2_000, checkpoint_every=100,

@@ -30,8 +30,14 @@ def tiny_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.mark.slow
 def test_tiny_training_writes_a_complete_run_dir(tiny_run: Path) -> None:
     for name in ("settings.json", "metrics.jsonl", "target.pt", "checkpoint/DONE",
-                 "eval/summary.json", "eval/random_completion.png", "eval/x.gif"):
+                 "eval/summary.json", "eval/random_completion.png", "eval/x.gif",
+                 "eval/x150_completion.png"):
         assert (tiny_run / name).exists(), name
+    summary = json.loads((tiny_run / "eval" / "summary.json").read_text())
+    for key in ("random/learned", "x/learned", "x150/learned", "x150/greedy"):
+        assert 0.0 <= summary[key]["completion"] <= 1.0, key
+    assert summary["x150/learned"]["agents"] == 550 and summary["x150/learned"]["size"] == 150
+    assert summary["x150/learned"]["commit_on"] == "stay"
     lines = (tiny_run / "metrics.jsonl").read_text().splitlines()
     assert len(lines) == 120
     assert json.loads(lines[-1])["episode"] == 120

@@ -10,6 +10,7 @@ import pytest
 
 from mapf.cli import main
 from mapf.commands.eval_cmd import commit_rule
+from mapf.commands.evaluation import default_goals_range
 from mapf.learn.presets import get_preset
 from mapf.learn.world_setup import sample_training_episode, world_config
 from mapf.rundir import SETTINGS, RunDir, load_settings
@@ -170,3 +171,11 @@ def test_training_draws_scale_density_bodies_and_length() -> None:
         assert 0.02 * side * side - 1 <= n_goals <= 0.05 * side * side + 1
         assert n_goals <= layout.n_agents <= round(1.5 * n_goals)
         assert layout.max_steps == max(cfg.max_steps, round(3.0 * side))
+
+
+def test_held_out_patterns_follow_the_training_densities() -> None:
+    cfg = get_preset("tiny").model_copy(update={"density_min": 0.02, "density_max": 0.06})
+    assert default_goals_range(cfg, 24) == (12, 35)
+    assert default_goals_range(cfg, 150) == (450, 1350)
+    plain = get_preset("tiny")  # no densities: the goal counts scale with the area
+    assert default_goals_range(plain, plain.eval_size) == (plain.goals_min, plain.goals_max)
