@@ -95,7 +95,7 @@ PRESETS: dict[str, TrainConfig] = {
         shallow_commit_penalty=2.0,
         eval_size=24, slots=8, hidden=(128, 128), lr=5e-4, gamma=0.95, batch_size=32,
         replay_capacity=200_000, min_replay=2_000, target_every=500, eps_start=0.5,
-        eps_end=0.01, eps_decay_episodes=250, episodes=2_000, checkpoint_every=100,
+        eps_end=0.01, eps_decay_episodes=250, episodes=20_000, checkpoint_every=100,
         eval_episodes=100,
     ),
     "paper": TrainConfig(
