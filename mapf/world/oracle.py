@@ -74,7 +74,9 @@ class OraclePolicy:
             self._assign(world)
         self.steps_since += 1
         self.t += 1
-        return self._gate(world, self._route(world))
+        # Whose turn has come, once per step for both the routing and the commit gate.
+        ready = self.order.committable(self._open_goals(world), ~self._blocked(world))
+        return self._gate(world, self._route(world, ready), ready)
 
     def _blocked(self, world: GridWorld) -> np.ndarray:
         """bool (H, W): cells no agent will ever enter again (obstacles, committed agents)."""
@@ -83,7 +85,7 @@ class OraclePolicy:
         blocked[pos[world.committed, 0], pos[world.committed, 1]] = True
         return blocked
 
-    def _route(self, world: GridWorld) -> np.ndarray:
+    def _route(self, world: GridWorld, ready: np.ndarray) -> np.ndarray:
         """Shortest moves that avoid cells blocked for good and, under "enter", every uncovered
         goal but the agent's own target (entering one would absorb it there)."""
         n = world.n_agents
@@ -117,10 +119,11 @@ class OraclePolicy:
         action = options[np.arange(n), pick]
         no_progress = ~free[:, 0] & ~(free[:, 1] & other_useful)
         # Once every move toward its target is blocked for good, an agent goes round by BFS to
-        # the nearest uncovered goal from then on (a direct move would lead it straight back).
+        # the nearest goal whose turn has come and that was not lately refused, from then on
+        # (a direct move would lead it straight back).
         self.detour |= no_progress & ((dr != 0) | (dc != 0))
         self.detour &= ~world.committed
-        ready = self._destinations(world)
+        ready = ready & (self.refused_until <= self.t)
         if self.detour.any():
             action[self.detour] = downhill(world, blocked, ready, np.flatnonzero(self.detour))
             # In a corridor two streams meet head on and nobody yields: a stuck agent on a
@@ -137,12 +140,7 @@ class OraclePolicy:
     def _open_goals(self, world: GridWorld) -> np.ndarray:
         return (world.goal_team >= 0) & ~world.covered
 
-    def _destinations(self, world: GridWorld) -> np.ndarray:
-        """Goals whose turn has come and whose commit was not lately refused."""
-        ready = self.order.committable(self._open_goals(world), ~self._blocked(world))
-        return ready & (self.refused_until <= self.t)
-
-    def _gate(self, world: GridWorld, action: np.ndarray) -> np.ndarray:
+    def _gate(self, world: GridWorld, action: np.ndarray, ready: np.ndarray) -> np.ndarray:
         """Hold back every commit out of fill order (`seal.FillOrder`) or that would seal a
         goal off; one at a time, so commits in the same step are checked against each other."""
         pos, teams = world.positions, world.teams
@@ -159,7 +157,6 @@ class OraclePolicy:
             return action
         free = ~self._blocked(world)
         open_goal = self._open_goals(world)
-        ready = self.order.committable(open_goal, free)
         moving = live.copy()
         for i in self.rng.permutation(np.flatnonzero(commits)):
             r, c = int(cell[i, 0]), int(cell[i, 1])

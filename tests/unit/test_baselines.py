@@ -82,3 +82,16 @@ def test_unknown_baseline_is_a_clear_error() -> None:
         assert "teleport" in str(err) and "greedy" in str(err)
     else:
         raise AssertionError("expected ValueError")
+
+
+def test_greedy_commits_by_staying_on_the_goal_it_reached() -> None:
+    goals = np.zeros((7, 7), dtype=bool)
+    goals[3, 5] = True
+    world = _world(goals, [(3, 3)])  # commit_on="stay", the default
+    policy = GreedyPolicy(seed=0)
+    policy.reset(world)
+    obs = world.observe()
+    for _ in range(4):
+        result = world.step(policy.act(world, obs))
+        obs = result.obs
+    assert world.committed[0] and tuple(world.positions[0]) == (3, 5)

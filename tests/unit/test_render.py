@@ -138,3 +138,21 @@ def test_plot_completion(tmp_path: Path) -> None:
         colours = np.asarray(im.convert("RGB")).reshape(-1, 3)
         assert (colours == team_colours(0).agent).all(axis=1).any()  # first curve is drawn
     assert matplotlib.get_backend() == backend
+
+
+def test_an_uncommitted_agent_on_a_goal_looks_unlike_a_committed_one() -> None:
+    # Under commit_on="stay" an agent may stand on an uncovered goal without committing.
+    goal_team = np.full((1, 2), 0)
+    covered = np.array([[False, True]])
+    positions = np.array([[0, 0], [0, 1]])
+    for cp in (1, 10):
+        img = render_frame(goal_team, covered, positions, np.array([0, 0]),
+                           np.array([False, True]), cell_px=cp)
+        t0 = team_colours(0)
+        centre = cp // 2
+        standing = tuple(img.getpixel((centre, centre)))  # type: ignore[arg-type]
+        settled = tuple(img.getpixel((cp + centre, centre)))  # type: ignore[arg-type]
+        assert standing == t0.agent and settled == t0.committed and standing != settled
+        if cp >= 4:  # the open goal shows round the standing agent, the covered one round the other
+            assert tuple(img.getpixel((0, 0))) == t0.goal  # type: ignore[arg-type]
+            assert tuple(img.getpixel((cp, 0))) == t0.covered  # type: ignore[arg-type]
