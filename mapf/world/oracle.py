@@ -6,7 +6,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from mapf.world.grid import ACTION_DELTAS, DOWN, LEFT, RIGHT, STAY, UP, GridWorld, Observation
-from mapf.world.seal import FillOrder, commit_depth, safe_to_block
+from mapf.world.seal import FillOrder, commit_depth, grid_distance, safe_to_block
 
 MOVES = np.array([UP, DOWN, LEFT, RIGHT], dtype=np.int64)
 REFUSED_STEPS = 10  # how long a goal whose commit would seal something stays no destination
@@ -192,21 +192,8 @@ def downhill(
     world: GridWorld, blocked: np.ndarray, goals: np.ndarray, agents: np.ndarray
 ) -> np.ndarray:
     """Moves down the BFS distance field to the nearest of `goals`, around blocked cells."""
-    h, w = world.height, world.width
-    big = h * w + 1
-    dist = np.where(goals, 0, big)
-    passable = ~blocked | goals
-    frontier = goals
-    level = 0
-    while frontier.any():  # one vectorised dilation per distance level
-        level += 1
-        grow = np.zeros_like(frontier)
-        grow[1:] |= frontier[:-1]
-        grow[:-1] |= frontier[1:]
-        grow[:, 1:] |= frontier[:, :-1]
-        grow[:, :-1] |= frontier[:, 1:]
-        frontier = grow & passable & (dist == big)
-        dist[frontier] = level
+    dist = grid_distance(goals, ~blocked | goals)
+    big = dist.size + 1
     pad = np.pad(dist, 1, constant_values=big)
     pos = world.positions[agents] + 1
     around = np.stack([pad[pos[:, 0] + dr, pos[:, 1] + dc] for dr, dc in ACTION_DELTAS[1:]], 1)

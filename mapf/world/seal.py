@@ -73,28 +73,32 @@ def _exterior(goals: np.ndarray, obstacles: np.ndarray) -> np.ndarray:
     return np.isin(labels, touching)
 
 
-def commit_depth(goals: np.ndarray, obstacles: np.ndarray) -> np.ndarray:
-    """int64 (H, W): steps from the exterior, through any free cell (goals included).
-
-    Filling deeper goals first is the order that never walls anyone out: the inner layer of
-    a closed outline before its outer layer, the middle of a filled region before its rim.
-    """
-    h, w = goals.shape
-    big = h * w + 1
-    frontier = _exterior(goals, obstacles)
-    depth = np.where(frontier, 0, big)
-    passable = ~obstacles
+def grid_distance(sources: np.ndarray, passable: np.ndarray) -> np.ndarray:
+    """int64 (H, W): 4-connected steps from the nearest `sources` cell through `passable`
+    cells; H·W + 1 where none reaches (one vectorised dilation per distance level)."""
+    big = sources.size + 1
+    frontier = sources.copy()
+    dist = np.where(frontier, 0, big)
     level = 0
-    while frontier.any():  # one vectorised dilation per level
+    while frontier.any():
         level += 1
         grow = np.zeros_like(frontier)
         grow[1:] |= frontier[:-1]
         grow[:-1] |= frontier[1:]
         grow[:, 1:] |= frontier[:, :-1]
         grow[:, :-1] |= frontier[:, 1:]
-        frontier = grow & passable & (depth == big)
-        depth[frontier] = level
-    return depth
+        frontier = grow & passable & (dist == big)
+        dist[frontier] = level
+    return dist
+
+
+def commit_depth(goals: np.ndarray, obstacles: np.ndarray) -> np.ndarray:
+    """int64 (H, W): steps from the exterior, through any free cell (goals included).
+
+    Filling deeper goals first is the order that never walls anyone out: the inner layer of
+    a closed outline before its outer layer, the middle of a filled region before its rim.
+    """
+    return grid_distance(_exterior(goals, obstacles), ~obstacles)
 
 
 def _shift(a: np.ndarray, dr: int, dc: int, fill: int | bool) -> np.ndarray:
