@@ -43,7 +43,6 @@ class ZeroShotProbe:
         summary, _ = self.run(LearnedPolicy(target_flat, net_spec(cfg)), cfg)
         return summary
 
-
     def record(
         self, target_flat: torch.Tensor, cfg: TrainConfig, **context: Any
     ) -> dict[str, Any]:
