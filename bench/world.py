@@ -9,7 +9,14 @@ import time
 
 import numpy as np
 
-from mapf.world.grid import ACTION_DELTAS, N_ACTIONS, N_FEATURES, GridWorld, WorldConfig
+from mapf.world.grid import (
+    ACTION_DELTAS,
+    N_ACTIONS,
+    N_FEATURES,
+    CommitRule,
+    GridWorld,
+    WorldConfig,
+)
 
 
 def random_goals(rng: np.random.Generator, size: int, n: int) -> np.ndarray:
@@ -109,7 +116,7 @@ def run(
     seed: int = 0,
     repeats: int = 5,
     baseline_steps: int = 3,
-    commit_on: str = "stay",
+    commit_on: CommitRule = "stay",
 ) -> dict[str, float | int | str | list[float]]:
     """Step+observe throughput of GridWorld (median over `repeats` runs of `steps` random-action
     steps) and its ratio to NaiveWorld measured over `baseline_steps` steps in the same run."""

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import os
-from typing import Any, Literal
+from typing import Any
 
 from pydantic import Field, ValidationError, ValidationInfo, field_validator
 
 from mapf.learn.presets import TrainConfig, get_preset
 from mapf.wire.settings import ServiceSettings
+from mapf.world.grid import CommitRule
 
 
 def _brief(e: ValidationError) -> str:
@@ -45,7 +46,7 @@ class PresetSettings(ServiceSettings):
 
     preset_overrides: dict[str, Any] = Field(default_factory=dict)
     # The commit rule (DESIGN §3), on top of the preset and its overrides; None: theirs.
-    commit_on: Literal["stay", "enter"] | None = None
+    commit_on: CommitRule | None = None
 
     @field_validator("preset_overrides")
     @classmethod

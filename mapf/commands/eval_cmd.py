@@ -19,7 +19,7 @@ from mapf.commands.evaluation import (
 from mapf.learn.evaluate import EpisodeResult
 from mapf.learn.presets import TrainConfig
 from mapf.rundir import load_settings
-from mapf.world.grid import COMMIT_RULES
+from mapf.world.grid import COMMIT_RULES, CommitRule, WorldConfig
 
 POLICIES = ("learned", "slots", "random", "greedy", "oracle")
 
@@ -70,11 +70,12 @@ def _resolve(args: argparse.Namespace) -> tuple[TrainConfig | None, int, int, in
     return cfg, size, k, steps
 
 
-def commit_rule(asked: str | None, cfg: TrainConfig | None) -> str:
-    """The rule to evaluate under: the one asked for, else the run's own, else the default."""
+def commit_rule(asked: CommitRule | None, cfg: TrainConfig | None) -> CommitRule:
+    """The rule to evaluate under: the one asked for, else the run's own, else the world's
+    default."""
     if asked is not None:
         return asked
-    return cfg.commit_on if cfg is not None else TrainConfig.model_fields["commit_on"].default
+    return cfg.commit_on if cfg is not None else WorldConfig().commit_on
 
 
 def _default_plot(run_dir: Path | None, stem: str) -> Path:

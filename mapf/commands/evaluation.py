@@ -21,7 +21,7 @@ from mapf.learn.evaluate import (
 )
 from mapf.learn.presets import TrainConfig
 from mapf.world.baselines import Policy, make_baseline
-from mapf.world.grid import GridWorld, WorldConfig
+from mapf.world.grid import CommitRule, GridWorld, WorldConfig
 from mapf.world.pattern_files import load_pattern_file
 from mapf.world.patterns import random_pattern
 from mapf.world.render import plot_completion, render_frame, save_gif
@@ -114,7 +114,7 @@ def evaluate(
     episodes: int,
     seed: int,
     goals_range: tuple[int, int],
-    commit_on: str = "stay",
+    commit_on: CommitRule = "stay",
     agents: int | None = None,
     gif: Path | None = None,
     on_episode: Callable[[int, EpisodeResult], None] | None = None,

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from typing import Literal
-
 from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from mapf.world.grid import CommitRule
 
 
 class TrainConfig(BaseModel):
@@ -23,7 +23,7 @@ class TrainConfig(BaseModel):
     eval_size: int = Field(24, ge=4)
     # DESIGN §3: commit by choosing STAY on an uncovered own goal ("stay", the paper's), or on
     # entering one ("enter", MAgent's arrange). Run directories without it load as "enter".
-    commit_on: Literal["stay", "enter"] = "stay"
+    commit_on: CommitRule = "stay"
     # A team term on top of the paper's +10 / −0.05 (issue 16): see WorldConfig. 0 = paper.
     shallow_commit_penalty: float = Field(0.0, ge=0)
     # Scale randomisation (issue 16): with density_max set, an episode's goal count is its
@@ -73,7 +73,7 @@ class TrainConfig(BaseModel):
         if self.density_max is not None and self.density_min > self.density_max:
             raise ValueError(f"density_min ({self.density_min}) > density_max ({self.density_max})")
         if self.goals_max > self.size_max * self.size_max // 2:
-            raise ValueError(f"goals_max ({self.goals_max}) too large for size_min {self.size_min}")
+            raise ValueError(f"goals_max ({self.goals_max}) too large for size_max {self.size_max}")
         return self
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Literal, get_args
 
 import numpy as np
 
@@ -19,7 +20,8 @@ ACTION_DELTAS.flags.writeable = False
 # How an agent commits (DESIGN §3): "stay" = by choosing STAY on an uncovered own goal (the
 # paper's "decide to commit"); "enter" = absorbed by the first uncovered own goal it ends a
 # step on (MAgent "arrange"), which seals the inside of closed outlines.
-COMMIT_RULES = ("stay", "enter")
+CommitRule = Literal["stay", "enter"]
+COMMIT_RULES: tuple[str, ...] = get_args(CommitRule)
 
 
 def n_channels(n_teams: int) -> int:
@@ -36,7 +38,7 @@ class WorldConfig:
     max_steps: int = 200
     commit_reward: float = 10.0
     step_penalty: float = 0.05  # reward is -step_penalty per step before commit, 0 after
-    commit_on: str = "stay"  # one of COMMIT_RULES
+    commit_on: CommitRule = "stay"
     # Under "stay": taken off the commit reward when the agent commits although the next
     # cell along its last move is an uncovered own goal (it could have gone one deeper and
     # left this one to the agents behind it). 0 = the paper's reward.

@@ -52,7 +52,7 @@ class OraclePolicy:
     def _assign(self, world: GridWorld) -> None:
         self.target = world.positions.copy()
         self.assigned[:] = False
-        free_goal = (world.goal_team >= 0) & ~world.covered
+        free_goal = self._open_goals(world)
         for team in np.unique(world.teams):
             agents = np.flatnonzero((world.teams == team) & ~world.committed)
             goals = np.argwhere(free_goal & (world.goal_team == team))
@@ -74,9 +74,12 @@ class OraclePolicy:
             self._assign(world)
         self.steps_since += 1
         self.t += 1
-        # Whose turn has come, once per step for both the routing and the commit gate.
-        ready = self.order.committable(self._open_goals(world), ~self._blocked(world))
-        return self._gate(world, self._route(world, ready), ready)
+        # Once per step for both the routing and the commit gate: what is blocked for good,
+        # which goals are open, and whose turn has come.
+        blocked, open_goal = self._blocked(world), self._open_goals(world)
+        ready = self.order.committable(open_goal, ~blocked)
+        action = self._route(world, blocked, ready)
+        return self._gate(world, action, ready, ~blocked, open_goal)
 
     def _blocked(self, world: GridWorld) -> np.ndarray:
         """bool (H, W): cells no agent will ever enter again (obstacles, committed agents)."""
@@ -85,7 +88,7 @@ class OraclePolicy:
         blocked[pos[world.committed, 0], pos[world.committed, 1]] = True
         return blocked
 
-    def _route(self, world: GridWorld, ready: np.ndarray) -> np.ndarray:
+    def _route(self, world: GridWorld, blocked: np.ndarray, ready: np.ndarray) -> np.ndarray:
         """Shortest moves that avoid cells blocked for good and, under "enter", every uncovered
         goal but the agent's own target (entering one would absorb it there)."""
         n = world.n_agents
@@ -99,7 +102,6 @@ class OraclePolicy:
         side = np.where(vertical_first, self.rng.choice([LEFT, RIGHT], n),
                         self.rng.choice([UP, DOWN], n))
         options = np.stack([first, np.where(other_useful, other, side), side], axis=1)
-        blocked = self._blocked(world)
         nxt = pos[:, None, :] + ACTION_DELTAS[options]
         inside = ((nxt >= 0) & (nxt < (world.height, world.width))).all(axis=2)
         r = np.clip(nxt[..., 0], 0, world.height - 1)
@@ -140,9 +142,13 @@ class OraclePolicy:
     def _open_goals(self, world: GridWorld) -> np.ndarray:
         return (world.goal_team >= 0) & ~world.covered
 
-    def _gate(self, world: GridWorld, action: np.ndarray, ready: np.ndarray) -> np.ndarray:
+    def _gate(
+        self, world: GridWorld, action: np.ndarray, ready: np.ndarray, free: np.ndarray,
+        open_goal: np.ndarray,
+    ) -> np.ndarray:
         """Hold back every commit out of fill order (`seal.FillOrder`) or that would seal a
-        goal off; one at a time, so commits in the same step are checked against each other."""
+        goal off; one at a time, so commits in the same step are checked against each other.
+        `free` (not blocked for good) is updated in place as commits are accepted."""
         pos, teams = world.positions, world.teams
         live = ~world.committed
         cell = pos + ACTION_DELTAS[action]
@@ -155,8 +161,6 @@ class OraclePolicy:
             commits = live & (action != STAY) & own_goal
         if not commits.any():
             return action
-        free = ~self._blocked(world)
-        open_goal = self._open_goals(world)
         moving = live.copy()
         for i in self.rng.permutation(np.flatnonzero(commits)):
             r, c = int(cell[i, 0]), int(cell[i, 1])

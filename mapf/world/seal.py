@@ -130,7 +130,6 @@ class FillOrder:
         for cells in self.level_cells:
             local[cells] = np.arange(cells.size)
         # Every (child, parent) pair of neighbours one level apart, grouped by child level.
-        h, w = self.shape
         idx = np.arange(flat.size).reshape(self.shape)
         child_list, parent_list = [], []
         for dr, dc in _FOUR:

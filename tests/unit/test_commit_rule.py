@@ -34,7 +34,7 @@ def test_stay_is_the_default_rule() -> None:
     assert WorldConfig().commit_on == "stay"
     assert get_preset("small").commit_on == "stay"
     with pytest.raises(ValueError, match="commit_on"):
-        WorldConfig(commit_on="touch")
+        WorldConfig(commit_on="touch")  # type: ignore[arg-type]
 
 
 def test_stay_on_an_uncovered_own_goal_commits_and_pays_once() -> None:

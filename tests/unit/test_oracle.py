@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from mapf.learn.evaluate import run_episode
-from mapf.world.grid import GridWorld, WorldConfig
+from mapf.world.grid import CommitRule, GridWorld, WorldConfig
 from mapf.world.oracle import OraclePolicy
 from mapf.world.seal import FillOrder, commit_depth, locally_simple, safe_to_block
 
@@ -23,7 +23,9 @@ def disc(size: int, radius: float) -> np.ndarray:
     return (rr - size // 2) ** 2 + (cc - size // 2) ** 2 <= radius**2
 
 
-def oracle_completion(goals: np.ndarray, rule: str, seed: int, steps: int = 400) -> float:
+def oracle_completion(
+    goals: np.ndarray, rule: CommitRule, seed: int, steps: int = 400
+) -> float:
     world = GridWorld(WorldConfig(k=2, max_steps=steps, commit_on=rule), seed=seed)
     return run_episode(world, goals, OraclePolicy(seed=seed), steps).completion
 

@@ -12,6 +12,7 @@ from mapf.world.grid import (
     RIGHT,
     STAY,
     UP,
+    CommitRule,
     GridWorld,
     Observation,
     WorldConfig,
@@ -27,7 +28,7 @@ def world(
     obstacles: np.ndarray | None = None,
     k: int = 1,
     n_teams: int = 1,
-    commit_on: str = "stay",
+    commit_on: CommitRule = "stay",
 ) -> tuple[GridWorld, Observation]:
     w = GridWorld(WorldConfig(k=k, n_teams=n_teams, max_steps=1000, commit_on=commit_on), seed=0)
     n = len(agents) if n_agents is None else n_agents
