@@ -41,10 +41,10 @@ def final_evaluation(run_dir: Path, target_flat: torch.Tensor, cfg: TrainConfig)
         write_plot(curves, steps, out / f"{label}_completion.png", f"{label} {size}x{size}")
     probe = ZeroShotProbe(episodes=3)
     curves = {}
-    baselines: tuple[tuple[str, Policy], ...] = (
+    probed: tuple[tuple[str, Policy], ...] = (
         ("learned", LearnedPolicy(target_flat, spec)), ("greedy", GreedyPolicy()))
-    for name, baseline in baselines:
-        s, curves[name] = probe.run(baseline, cfg)
+    for name, probed_policy in probed:
+        s, curves[name] = probe.run(probed_policy, cfg)
         summary[f"{probe.label}/{name}"] = s
     write_plot(curves, probe.steps, out / f"{probe.label}_completion.png",
                f"{probe.shape} {probe.size}x{probe.size}, {probe.agents} agents")

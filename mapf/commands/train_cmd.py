@@ -65,7 +65,6 @@ def check_device(device: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    ProbeClock(args.zero_shot_every, 0.0)  # a bad value stops here, before training
     if not args.local:
         raise ValueError("distributed training runs with `mapf up`; use `mapf train --local` here")
     check_device(args.device)

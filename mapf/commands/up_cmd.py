@@ -98,7 +98,6 @@ def describe_exit(child: Child) -> str:
 
 def run(args: argparse.Namespace) -> int:
     plan = make_plan(args)
-    ProbeClock(args.zero_shot_every, 0.0)  # a bad value stops here, before anything starts
     stopper = Stopper()
     try:
         return up(plan, args.no_eval, args.minutes, stopper, args.zero_shot_every)

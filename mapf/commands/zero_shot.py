@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 from dataclasses import dataclass
 from typing import Any
 
@@ -60,9 +61,21 @@ class ZeroShotProbe:
                 f"{record[f'zero_shot/{self.label}/completion']:.3f}")
 
 
+def _minutes(text: str) -> float:
+    """argparse type of `--zero-shot-every`: a number of minutes, 0 or more."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number of minutes: {text!r}") from None
+    if not value >= 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0 minutes, got {text}")
+    return value
+
+
 def add_argument(parser: Any) -> None:
-    """`--zero-shot-every MIN`, the same for `mapf train` and `mapf up`."""
-    parser.add_argument("--zero-shot-every", type=float, default=3.0, metavar="MIN",
+    """`--zero-shot-every MIN`, the same for `mapf train` and `mapf up`; a bad value stops the
+    command while its arguments are parsed, before anything starts."""
+    parser.add_argument("--zero-shot-every", type=_minutes, default=3.0, metavar="MIN",
                         help="evaluate θ⁻ on x at 150×150 (550 agents) every MIN minutes and "
                              "log it (zero_shot/x150/*); 0 = never")
 

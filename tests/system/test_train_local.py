@@ -124,6 +124,8 @@ def test_bad_inputs_are_clear_errors(tmp_path: Path) -> None:
         (("train", "--local", "--preset", "huge"), "unknown preset"),
         (("train", "--local", "--set", "nonsense=1"), "--set"),
         (("train", "--local", "--set", "lr=-1"), "lr"),
+        (("train", "--local", "--zero-shot-every", "-1"), "--zero-shot-every"),
+        (("up", "--zero-shot-every", "soon"), "--zero-shot-every"),
         (("eval", "--policy", "learned", "--size", "20", "--k", "2"), "RUN_DIR"),
         (("eval", "--policy", "slots", "--size", "20", "--k", "2"), "RUN_DIR"),
         (("eval", "--policy", "greedy", "--shape", "blob", "--size", "20", "--k", "2"), "blob"),
