@@ -61,8 +61,10 @@ services:
     volumes:
       - ./zenoh/router.json5:/etc/zenoh/router.json5:ro
     ports:
-      - "7447:7447"            # the hub: services here, agent workers of other machines
-      - "127.0.0.1:8000:8000"  # REST / admin space, this host only
+      # The hub (services here, agent workers of other machines) and REST / admin space
+      # (this host only); ROUTER_PORT / ROUTER_REST_PORT move them on the host.
+      - "${ROUTER_PORT:-7447}:7447"
+      - "127.0.0.1:${ROUTER_REST_PORT:-8000}:8000"
     healthcheck:
       # Alpine + busybox: no curl.
       test: ["CMD", "wget", "-qO-", "http://127.0.0.1:8000/@/local/router"]

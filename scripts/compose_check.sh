@@ -32,3 +32,5 @@ for f in deploy/compose.yaml deploy/compose.agents.yaml; do
 done
 docker-compose -f deploy/compose.agents.yaml --profile router config -q
 echo "compose_check: deploy/compose.agents.yaml --profile router ok"
+docker-compose -f deploy/compose.yaml -f deploy/compose.local.yaml config -q
+echo "compose_check: deploy/compose.yaml + deploy/compose.local.yaml ok"

@@ -6,6 +6,7 @@ import importlib.metadata
 import importlib.util
 import json
 import re
+import subprocess
 from pathlib import Path
 from typing import Any
 
@@ -19,15 +20,18 @@ from tests.deploy.compose_files import (
     DOCKERFILE,
     HUB,
     INTERPOLATED,
+    LOCAL,
     ROOT,
     ROUTER_CONF,
     SETTINGS,
     ZENOH_IMAGE,
     Rendered,
+    clean_env,
     env_example_lines,
     environment,
     field_of,
     load_with,
+    parse_yaml,
     python_services,
     run_config,
 )
@@ -263,3 +267,30 @@ def test_up_and_compose_configure_services_the_same_way(
         assert all(field_of(SETTINGS[s.service], v) for v in mapf_vars), (s.id, mapf_vars)
         settings = load_with(SETTINGS[s.service], {k: s.env[k] for k in mapf_vars}, monkeypatch)
         assert settings.service_id == s.id and settings.preset == plan.cfg.name
+
+
+def test_local_override_builds_offline_with_its_own_router(compose_bin: str) -> None:
+    """compose.local.yaml: every build on the host network with the offline build arguments
+    (all declared by the Dockerfile), the router from the project's image on the same config."""
+    r = subprocess.run(
+        [compose_bin, "-f", str(COMPOSE), "-f", str(LOCAL), "config"], capture_output=True,
+        text=True, timeout=120, cwd=ROOT, env=clean_env(TORCH_WHEEL="torch.whl", BUILD_CA="ca"),
+    )
+    assert r.returncode == 0, r.stderr
+    services = parse_yaml(r.stdout)["services"]
+    declared = set(re.findall(r"^ARG (\w+)", DOCKERFILE.read_text(), flags=re.M))
+    for name, spec in services.items():
+        build = spec["build"]
+        assert build["network"] == "host", name
+        assert Path(build["context"]).resolve() == ROOT, name
+        args = build["args"]
+        assert args["PYTHON_IMAGE"] == "mapf-base:bookworm" and args["TORCH_WHEEL"] == "torch.whl"
+        assert set(args) <= declared, (name, set(args) - declared)
+        assert spec["image"] == "mapf-dqn:latest", name
+    router = services["router"]
+    cmd = [str(c) for c in router["command"]]
+    assert cmd[:2] == ["mapf", "router"]
+    mounts = {t: s for s, t, _ in _volumes(router)}
+    assert Path(mounts[cmd[cmd.index("--config") + 1]]).resolve() == ROUTER_CONF
+    assert cmd[cmd.index("--listen") + 1] == f"tcp/0.0.0.0:{_router_port()}"
+    assert "wget" not in " ".join(router["healthcheck"]["test"])
