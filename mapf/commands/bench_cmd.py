@@ -6,6 +6,7 @@ import argparse
 import json
 from typing import Any
 
+from mapf.commands.argtypes import non_negative_int, positive_float, positive_int
 from mapf.world.grid import COMMIT_RULES
 
 
@@ -13,38 +14,41 @@ def add_parser(sub: Any) -> None:
     p = sub.add_parser("bench", help="benchmarks (last line: one JSON object)")
     which = p.add_subparsers(dest="bench", required=True)
     w = which.add_parser("world", help="agent-steps/s of step + observe vs a naive loop")
-    w.add_argument("--size", type=int, default=150)
-    w.add_argument("--agents", type=int, default=550)
-    w.add_argument("--k", type=int, default=6)
-    w.add_argument("--steps", type=int, default=200)
-    w.add_argument("--seed", type=int, default=0)
+    w.add_argument("--size", type=positive_int, default=150)
+    w.add_argument("--agents", type=positive_int, default=550)
+    w.add_argument("--k", type=positive_int, default=6)
+    w.add_argument("--steps", type=positive_int, default=200)
+    w.add_argument("--seed", type=non_negative_int, default=0)
     w.add_argument("--commit-on", choices=COMMIT_RULES, default="stay")
     w.set_defaults(func=run_world)
 
     r = which.add_parser("replay", help="replay service insert/sample transitions/s over zenoh "
                                         "vs the bare table")
-    r.add_argument("--batch", type=int, default=512, help="transitions per insert message")
-    r.add_argument("--messages", type=int, default=2000, help="insert messages per round")
-    r.add_argument("--sample-n", type=int, default=1024, help="transitions per sample query")
-    r.add_argument("--samples", type=int, default=600, help="sample queries per round")
-    r.add_argument("--in-flight", type=int, default=4, help="sample queries kept in flight")
-    r.add_argument("--repeats", type=int, default=3)
+    r.add_argument("--batch", type=positive_int, default=512, help="transitions per insert message")
+    r.add_argument("--messages", type=positive_int, default=2000, help="insert messages per round")
+    r.add_argument("--sample-n", type=positive_int, default=1024,
+                   help="transitions per sample query")
+    r.add_argument("--samples", type=positive_int, default=600, help="sample queries per round")
+    r.add_argument("--in-flight", type=positive_int, default=4,
+                   help="sample queries kept in flight")
+    r.add_argument("--repeats", type=positive_int, default=3)
     r.set_defaults(func=run_replay)
 
     a = which.add_parser("averaging", help="one θ⁻ round over zenoh vs in-process averaging")
     a.add_argument("--preset", default="paper")
-    a.add_argument("--workers", type=int, default=8)
-    a.add_argument("--slots", type=int, default=700)
-    a.add_argument("--rounds", type=int, default=20)
+    a.add_argument("--workers", type=positive_int, default=8)
+    a.add_argument("--slots", type=positive_int, default=700)
+    a.add_argument("--rounds", type=positive_int, default=20)
     a.set_defaults(func=run_averaging)
 
     e = which.add_parser("e2e", help="env-steps/s of `mapf up` vs `mapf train --local`")
     e.add_argument("--preset", default="small")
-    e.add_argument("--minutes", type=float, default=2.0, help="length of each run")
-    e.add_argument("--repeats", type=int, default=1)
-    e.add_argument("--agent-workers", type=int, default=2)
-    e.add_argument("--agent-threads", type=int, default=1, help="torch threads per agent worker")
-    e.add_argument("--local-threads", type=int, default=2,
+    e.add_argument("--minutes", type=positive_float, default=2.0, help="length of each run")
+    e.add_argument("--repeats", type=positive_int, default=1)
+    e.add_argument("--agent-workers", type=positive_int, default=2)
+    e.add_argument("--agent-threads", type=positive_int, default=1,
+                   help="torch threads per agent worker")
+    e.add_argument("--local-threads", type=positive_int, default=2,
                    help="torch threads of the in-process baseline (both cores)")
     e.set_defaults(func=run_e2e)
 

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from mapf.commands.argtypes import positive_int
 from mapf.rundir import METRICS, read_metrics
 
 
@@ -17,9 +18,10 @@ def add_parser(sub: Any) -> None:
                                        "(e.g. mapf up against train --local)")
     p.add_argument("run_a", type=Path)
     p.add_argument("run_b", type=Path)
-    p.add_argument("--window", type=int, default=50,
+    p.add_argument("--window", type=positive_int, default=50,
                    help="episodes in the moving mean of training completion (default 50)")
-    p.add_argument("--points", type=int, default=10, help="matched env-step points (default 10)")
+    p.add_argument("--points", type=positive_int, default=10,
+                   help="matched env-step points (default 10)")
     p.set_defaults(func=run)
 
 

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from mapf.commands.argtypes import non_negative_int, positive_int
 from mapf.commands.evaluation import (
     PatternSpec,
     default_goals_range,
@@ -32,12 +33,16 @@ def add_parser(sub: Any) -> None:
     pat.add_argument("--shape", default=None, help="x | o | house | dolphin | mandala")
     pat.add_argument("--text", default=None, help="a text string to spell")
     pat.add_argument("--pattern-file", type=Path, default=None, help=".npy mask or image")
-    p.add_argument("--size", type=int, default=None, help="grid side (default: training size)")
-    p.add_argument("--agents", type=int, default=None, help="bodies (default: one per goal)")
-    p.add_argument("--steps", type=int, default=None, help="episode length (default: training's)")
-    p.add_argument("--episodes", type=int, default=None)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--k", type=int, default=None, help="view radius (baselines without RUN_DIR)")
+    p.add_argument("--size", type=positive_int, default=None,
+                   help="grid side (default: training size)")
+    p.add_argument("--agents", type=positive_int, default=None,
+                   help="bodies (default: one per goal)")
+    p.add_argument("--steps", type=positive_int, default=None,
+                   help="episode length (default: training's)")
+    p.add_argument("--episodes", type=positive_int, default=None)
+    p.add_argument("--seed", type=non_negative_int, default=0)
+    p.add_argument("--k", type=positive_int, default=None,
+                   help="view radius (baselines without RUN_DIR)")
     p.add_argument("--commit-on", choices=COMMIT_RULES, default=None,
                    help="commit rule (default: the run's own; stay without RUN_DIR)")
     p.add_argument("--json", type=Path, default=None, help="write the summary here")
@@ -54,8 +59,10 @@ def _resolve(args: argparse.Namespace) -> tuple[TrainConfig | None, int, int, in
     cfg = load_settings(args.run_dir) if args.run_dir else None
     if cfg is None and args.policy in ("learned", "slots"):
         raise ValueError(f"--policy {args.policy} needs RUN_DIR (or --policy random|greedy|oracle)")
-    if cfg is None and (args.size is None or args.k is None):
-        raise ValueError("without RUN_DIR give --size and --k")
+    missing = [flag for flag, v in (("--size", args.size), ("--k", args.k)) if v is None]
+    if cfg is None and missing:
+        raise ValueError(f"--policy {args.policy} without RUN_DIR needs {' and '.join(missing)} "
+                         "(grid side, view radius)")
     own_nets = args.policy in ("learned", "slots")
     if cfg is not None and args.k is not None and args.k != cfg.k and own_nets:
         raise ValueError(f"--k {args.k}: the learned team sees k={cfg.k}")

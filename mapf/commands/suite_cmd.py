@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from mapf.commands.argtypes import non_negative_int, positive_int
 from mapf.commands.eval_cmd import commit_rule
 from mapf.commands.evaluation import PatternSpec, default_goals_range, evaluate, make_policy
 from mapf.rundir import load_settings
@@ -23,11 +24,12 @@ def add_parser(sub: Any) -> None:
     p.add_argument("run_dir", type=Path)
     p.add_argument("--shapes", default=",".join(SHAPES), help="comma-separated shape names")
     p.add_argument("--policies", default=",".join(SUITE_POLICIES))
-    p.add_argument("--size", type=int, default=150)
-    p.add_argument("--steps", type=int, default=500)
+    p.add_argument("--size", type=positive_int, default=150)
+    p.add_argument("--steps", type=positive_int, default=500)
     p.add_argument("--agents", default="x=550", help="NAME=N pairs; other shapes get |P| agents")
-    p.add_argument("--episodes", type=int, default=3, help="seeded episodes per cell (mean)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--episodes", type=positive_int, default=3,
+                   help="seeded episodes per cell (mean)")
+    p.add_argument("--seed", type=non_negative_int, default=0)
     p.add_argument("--commit-on", choices=COMMIT_RULES, default=None,
                    help="commit rule (default: the run's own)")
     p.add_argument("--out", type=Path, default=None, help="directory for JSON and GIFs")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import difflib
 import json
 import signal
 import time
@@ -11,8 +12,10 @@ from types import FrameType
 from typing import Any
 
 import torch
+from pydantic import ValidationError
 
 from mapf.commands import zero_shot
+from mapf.commands.argtypes import non_negative_int, positive_float, positive_int
 from mapf.commands.final_eval import final_evaluation
 from mapf.commands.progress import Progress
 from mapf.commands.zero_shot import ProbeClock, ZeroShotProbe
@@ -25,18 +28,22 @@ def add_parser(sub: Any) -> None:
     p = sub.add_parser("train", help="train a team (in-process with --local)")
     p.add_argument("--local", action="store_true", help="in-process runner (no zenoh)")
     p.add_argument("--preset", default="small", help="tiny | small | paper (default small)")
-    p.add_argument("--minutes", type=float, default=None, help="wall-clock training budget")
+    p.add_argument("--minutes", type=positive_float, default=None,
+                   help="wall-clock training budget")
     p.add_argument("--out", type=Path, default=None,
                    help="run directory (default runs/<preset>-<time>)")
     p.add_argument("--device", default="cpu", help="cpu | cuda")
-    p.add_argument("--resume", type=Path, default=None, help="continue the run in this directory")
-    p.add_argument("--seed", type=int, default=None)
-    p.add_argument("--episodes", type=int, default=None, help="override the preset's episode count")
+    p.add_argument("--resume", type=Path, default=None,
+                   help="continue the run in this directory (give --minutes: without it the "
+                        "run goes on to the preset's episode count)")
+    p.add_argument("--seed", type=non_negative_int, default=None)
+    p.add_argument("--episodes", type=positive_int, default=None,
+                   help="override the preset's episode count")
     p.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE",
         help="override any preset field, e.g. --set lr=1e-3 --set hidden=[256,256]",
     )
-    p.add_argument("--threads", type=int, default=None,
+    p.add_argument("--threads", type=positive_int, default=None,
                    help="torch threads (default: torch's; use 1 when sharing the cores)")
     p.add_argument("--no-eval", action="store_true", help="skip the final evaluation")
     zero_shot.add_argument(p)
@@ -44,17 +51,31 @@ def add_parser(sub: Any) -> None:
 
 
 def apply_overrides(cfg: TrainConfig, pairs: list[str], **direct: Any) -> TrainConfig:
-    """Validated overrides: every KEY must be a field and VALUE must parse (JSON, else string)."""
+    """Validated overrides: every KEY must be a field and VALUE must parse (JSON, else string);
+    a bad one is a ValueError naming the field and what it takes."""
     updates: dict[str, Any] = {k: v for k, v in direct.items() if v is not None}
+    fields = TrainConfig.model_fields
     for pair in pairs:
         key, sep, raw = pair.partition("=")
-        if not sep or key not in TrainConfig.model_fields:
-            raise ValueError(f"--set {pair!r}: expected KEY=VALUE, KEY one of the preset fields")
+        if not sep:
+            raise ValueError(f"--set {pair!r}: expected KEY=VALUE")
+        if key not in fields:
+            near = difflib.get_close_matches(key, fields, n=1)
+            hint = f" (did you mean {near[0]}?)" if near else ""
+            raise ValueError(f"--set {pair!r}: no preset field {key!r}{hint}; the fields: "
+                             + ", ".join(sorted(fields)))
         try:
             updates[key] = json.loads(raw)
         except json.JSONDecodeError:
             updates[key] = raw
-    return TrainConfig.model_validate({**cfg.model_dump(), **updates})
+    try:
+        return TrainConfig.model_validate({**cfg.model_dump(), **updates})
+    except ValidationError as e:
+        # A field's error names the field and the value; a check across fields has no field.
+        problems = "; ".join(
+            f"{'.'.join(str(x) for x in err['loc'])}={err.get('input')!r}: {err['msg']}"
+            if err["loc"] else err["msg"] for err in e.errors())
+        raise ValueError(f"bad setting: {problems}") from None
 
 
 def check_device(device: str) -> None:

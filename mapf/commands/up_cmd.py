@@ -13,6 +13,7 @@ from types import FrameType
 from typing import Any
 
 from mapf.commands import zero_shot
+from mapf.commands.argtypes import non_negative_int, positive_float, positive_int
 from mapf.commands.final_eval import final_evaluation
 from mapf.commands.launcher import STOP_WAIT_S, Child, Launcher
 from mapf.commands.monitor import Monitor
@@ -35,14 +36,15 @@ class PortTaken(ValueError):
 def add_parser(sub: Any) -> None:
     p = sub.add_parser("up", help="distributed training on this machine: router + services")
     p.add_argument("--preset", default="small", help="tiny | small | paper (default small)")
-    p.add_argument("--agent-workers", type=int, default=2, help="agent worker processes")
-    p.add_argument("--agent-threads", type=int, default=1,
+    p.add_argument("--agent-workers", type=positive_int, default=2, help="agent worker processes")
+    p.add_argument("--agent-threads", type=positive_int, default=1,
                    help="torch threads per agent worker (default 1: processes share the cores)")
-    p.add_argument("--env-workers", type=int, default=1, help="env worker processes")
+    p.add_argument("--env-workers", type=positive_int, default=1, help="env worker processes")
     p.add_argument("--pin", action=argparse.BooleanOptionalAction, default=True,
                    help="give each agent worker its own core(s) when there are enough "
                         "(default on)")
-    p.add_argument("--minutes", type=float, default=None, help="wall-clock training budget")
+    p.add_argument("--minutes", type=positive_float, default=None,
+                   help="wall-clock training budget")
     p.add_argument("--out", type=Path, default=None,
                    help="run directory (default runs/<preset>-up-<time>)")
     p.add_argument("--listen", default=DEFAULT_ROUTER,
@@ -53,8 +55,9 @@ def add_parser(sub: Any) -> None:
                         "watchers) or client (every message through the router)")
     p.add_argument("--run", default=None, help="run id in the keys (default: from --out)")
     p.add_argument("--device", default="cpu", help="agent workers' device: cpu | cuda")
-    p.add_argument("--seed", type=int, default=None)
-    p.add_argument("--episodes", type=int, default=None, help="override the preset's episode count")
+    p.add_argument("--seed", type=non_negative_int, default=None)
+    p.add_argument("--episodes", type=positive_int, default=None,
+                   help="override the preset's episode count")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override any preset field, e.g. --set lr=1e-3")
     p.add_argument("--no-eval", action="store_true", help="skip the final evaluation")

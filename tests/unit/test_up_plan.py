@@ -90,13 +90,10 @@ def test_plan_gives_each_agent_worker_its_own_cores(
 
 @pytest.mark.parametrize("argv, message", [
     (["--agent-workers", "9"], "only 8 slots"),
-    (["--agent-workers", "0"], "at least 1"),
-    (["--env-workers", "0"], "at least 1"),
-    (["--agent-threads", "0"], "at least 1"),
     (["--listen", "localhost"], "expected an endpoint"),
     (["--listen", "tcp/127.0.0.1:0"], "give a port"),
-    (["--minutes", "0"], "must be positive"),
 ])
+# Counts below 1 stop at parse time (tests/unit/test_cli_errors.py); these need the plan.
 def test_bad_arguments_are_refused_before_anything_starts(
     argv: list[str], message: str, tmp_path: Path
 ) -> None:
