@@ -10,6 +10,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from mapf.world.grid import N_ACTIONS, N_FEATURES, STAY, GridWorld, Observation, WorldConfig
+from mapf.world.render import render_frame
 
 PatternFn = Callable[[np.random.Generator], np.ndarray]
 
@@ -42,11 +43,11 @@ class MapfParallelEnv(ParallelEnv[str, np.ndarray, int]):
     `config.max_steps`.
     """
 
-    metadata: dict[str, Any] = {"render_modes": ["ansi"], "name": "mapf_v0"}
+    metadata: dict[str, Any] = {"render_modes": ["ansi", "rgb_array"], "name": "mapf_v0"}
 
     def __init__(
         self,
-        config: WorldConfig,
+        config: WorldConfig | None = None,
         pattern_fn: PatternFn | None = None,
         seed: int | None = None,
         render_mode: str | None = None,
@@ -54,6 +55,7 @@ class MapfParallelEnv(ParallelEnv[str, np.ndarray, int]):
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}")
+        config = config if config is not None else WorldConfig()
         self.config = config
         self.pattern_fn: PatternFn = pattern_fn if pattern_fn is not None else scattered_points
         self.render_mode = render_mode
@@ -135,12 +137,17 @@ class MapfParallelEnv(ParallelEnv[str, np.ndarray, int]):
         self.agents = [a for a in live if not (terminated[a] or truncated[a])]
         return obs, rewards, terminated, truncated, infos
 
-    def render(self) -> str | None:
+    def render(self) -> str | np.ndarray | None:
         """ansi: one character per cell (# obstacle, digit = agent's team, * committed, o goal,
-        + an uncommitted agent standing on an uncovered goal of its team)."""
+        + an uncommitted agent standing on an uncovered goal of its team). rgb_array: uint8
+        (H·px, W·px, 3), the frame `mapf eval --gif` draws."""
+        w = self.world
+        if self.render_mode == "rgb_array":
+            frame = render_frame(w.goal_team, w.covered, w.positions, w.teams, w.committed,
+                                 w.obstacles)
+            return np.asarray(frame, dtype=np.uint8)
         if self.render_mode != "ansi":
             return None
-        w = self.world
         grid = np.full((w.height, w.width), ".", dtype="<U1")
         grid[(w.goal_team >= 0) & ~w.covered] = "o"
         grid[w.obstacles] = "#"
@@ -159,3 +166,19 @@ class MapfParallelEnv(ParallelEnv[str, np.ndarray, int]):
 
     def close(self) -> None:
         """Nothing to release."""
+
+
+_WORLD_FIELDS = frozenset(WorldConfig.__dataclass_fields__)
+
+
+def parallel_env(**kwargs: Any) -> MapfParallelEnv:
+    """PettingZoo's factory convention: `parallel_env(k=5, max_steps=100, render_mode="ansi")`.
+
+    WorldConfig fields (k, max_steps, commit_on, …) build the world; the rest (pattern_fn,
+    seed, render_mode, n_agents, or a whole `config`) go to MapfParallelEnv."""
+    world = {k: kwargs.pop(k) for k in list(kwargs) if k in _WORLD_FIELDS}
+    if world:
+        if "config" in kwargs:
+            raise ValueError(f"give either config or WorldConfig fields, not both: {sorted(world)}")
+        kwargs["config"] = WorldConfig(**world)
+    return MapfParallelEnv(**kwargs)

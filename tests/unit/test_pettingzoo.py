@@ -7,7 +7,8 @@ import pytest
 from pettingzoo.test import parallel_api_test
 
 from mapf.world.grid import RIGHT, STAY, WorldConfig
-from mapf.world.pettingzoo_env import MapfParallelEnv
+from mapf.world.pettingzoo_env import MapfParallelEnv, parallel_env
+from mapf.world.render import render_frame
 
 
 def line_pattern(rng: np.random.Generator) -> np.ndarray:
@@ -131,3 +132,29 @@ def test_render_ansi_and_bad_mode() -> None:
     assert MapfParallelEnv(WorldConfig(k=1), line_pattern, seed=0).render() is None
     with pytest.raises(ValueError):
         MapfParallelEnv(WorldConfig(k=1), line_pattern, render_mode="human")
+
+
+def test_factory_and_defaults_follow_pettingzoo_conventions() -> None:
+    env = parallel_env(k=2, max_steps=15, seed=3)
+    assert env.config == WorldConfig(k=2, max_steps=15)
+    parallel_api_test(env, num_cycles=30)
+    bare = MapfParallelEnv()  # working defaults: WorldConfig(), a random scattered pattern
+    assert bare.agents and bare.config == WorldConfig()
+    with pytest.raises(ValueError, match="either config or WorldConfig fields"):
+        parallel_env(config=WorldConfig(), k=3)
+
+
+def test_render_rgb_array_is_the_gif_frame() -> None:
+    env = parallel_env(k=1, render_mode="rgb_array", pattern_fn=line_pattern, seed=0)
+    frame = env.render()
+    assert isinstance(frame, np.ndarray) and frame.dtype == np.uint8 and frame.shape[2] == 3
+    w = env.world
+    expected = render_frame(w.goal_team, w.covered, w.positions, w.teams, w.committed,
+                            w.obstacles)
+    assert np.array_equal(frame, np.asarray(expected))
+    env.reset(options={"positions": np.array([[0, 1], [0, 2]])})
+    before = env.render()
+    assert isinstance(before, np.ndarray)
+    env.step({"agent_1": RIGHT})  # onto the goal at (0, 3)
+    moved = env.render()
+    assert isinstance(moved, np.ndarray) and not np.array_equal(before, moved)

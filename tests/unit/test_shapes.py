@@ -182,3 +182,15 @@ def test_pattern_file_errors(tmp_path: Path) -> None:
     (tmp_path / "junk.png").write_bytes(b"not an image")
     with pytest.raises(ValueError, match="image"):
         load_pattern_file(tmp_path / "junk.png", 10, 10)
+
+
+def test_the_shipped_example_pattern_loads_as_a_closed_outline() -> None:
+    """examples/patterns/star.png (the README's --pattern-file example): dark pixels are goals."""
+    from scipy import ndimage
+
+    path = Path(__file__).resolve().parents[2] / "examples" / "patterns" / "star.png"
+    mask = load_pattern_file(path, 120, 120)
+    assert 500 < mask.sum() < 0.2 * mask.size
+    # An outline: one piece of goals, and it closes around an inside that no goal fills.
+    assert ndimage.label(mask)[1] == 1
+    assert ndimage.label(~mask)[1] == 2
