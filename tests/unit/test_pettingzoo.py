@@ -135,6 +135,7 @@ def test_render_ansi_and_bad_mode() -> None:
 
 
 def test_factory_and_defaults_follow_pettingzoo_conventions() -> None:
+    parallel_api_test(parallel_env(), num_cycles=100)  # no arguments at all
     env = parallel_env(k=2, max_steps=15, seed=3)
     assert env.config == WorldConfig(k=2, max_steps=15)
     parallel_api_test(env, num_cycles=30)
