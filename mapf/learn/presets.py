@@ -26,6 +26,10 @@ class TrainConfig(BaseModel):
     commit_on: CommitRule = "stay"
     # A team term on top of the paper's +10 / −0.05 (issue 16): see WorldConfig. 0 = paper.
     shallow_commit_penalty: float = Field(0.0, ge=0)
+    fill_order_penalty: float = Field(0.0, ge=0)
+    # Training patterns keep goals that touch no outside cell (filled blobs, the inner layer
+    # of closed thick outlines, as in the test shapes); False keeps outlines only (`coverable`).
+    inner_goals: bool = False
     # Scale randomisation (issue 16): with density_max set, an episode's goal count is its
     # area × a density drawn from [density_min, density_max] (clipped to [goals_min,
     # goals_max]); bodies = goals × (1 + U(0, extra_agents_max)); the episode lasts

@@ -20,6 +20,7 @@ def world_config(cfg: TrainConfig, max_steps: int | None = None) -> WorldConfig:
     return WorldConfig(
         k=cfg.k, n_teams=1, max_steps=max_steps or cfg.max_steps, commit_on=cfg.commit_on,
         shallow_commit_penalty=cfg.shallow_commit_penalty,
+        fill_order_penalty=cfg.fill_order_penalty,
     )
 
 
@@ -45,7 +46,7 @@ def sample_training_episode(cfg: TrainConfig, rng: np.random.Generator) -> Episo
     if cfg.density_max is not None:
         density = rng.uniform(cfg.density_min, cfg.density_max)
         lo = hi = int(np.clip(round(density * size * size), cfg.goals_min, hi))
-    goals = random_pattern(rng, size, size, hi, min(lo, hi))
+    goals = random_pattern(rng, size, size, hi, min(lo, hi), inner_goals=cfg.inner_goals)
     n_goals = int(goals.sum())
     extra = rng.uniform(0.0, cfg.extra_agents_max) if cfg.extra_agents_max > 0 else 0.0
     n_agents = min(int(round(n_goals * (1.0 + extra))), size * size)

@@ -10,6 +10,7 @@ import numpy as np
 
 from mapf.world.moves import parse_layout, place_agents, resolve_moves
 from mapf.world.observe import ObsBuilder
+from mapf.world.seal import FillOrder, commit_depth
 
 N_ACTIONS = 5
 STAY, UP, DOWN, LEFT, RIGHT = 0, 1, 2, 3, 4
@@ -43,10 +44,15 @@ class WorldConfig:
     # cell along its last move is an uncovered own goal (it could have gone one deeper and
     # left this one to the agents behind it). 0 = the paper's reward.
     shallow_commit_penalty: float = 0.0
+    # Under "stay": taken off the commit reward when the goal was not yet due in the oracle's
+    # fill order (`seal.FillOrder`: it is the only way in to deeper open goals). 0 = paper.
+    fill_order_penalty: float = 0.0
 
     def __post_init__(self) -> None:
         if self.k < 0 or self.n_teams < 1 or self.max_steps < 1:
             raise ValueError(f"need k >= 0, n_teams >= 1, max_steps >= 1: {self}")
+        if self.shallow_commit_penalty < 0 or self.fill_order_penalty < 0:
+            raise ValueError(f"commit penalties must be >= 0: {self}")
         if self.commit_on not in COMMIT_RULES:
             raise ValueError(f"commit_on must be one of {COMMIT_RULES}, got {self.commit_on!r}")
 
@@ -105,6 +111,7 @@ class GridWorld:
         self._team_goals = np.zeros(config.n_teams, dtype=np.int64)
         self._n_goals = 0
         self._n_covered = 0
+        self._fill_order: FillOrder | None = None
 
     @property
     def obs_dim(self) -> int:
@@ -163,6 +170,9 @@ class GridWorld:
         self._dflat = np.array([0, -wp, wp, -1, 1], dtype=np.int64)  # ACTION_DELTAS, flattened
 
         self._obs = ObsBuilder(self._k, pad, n_teams, walls, goal_pad)
+        self._fill_order = None  # built per episode only when its penalty is on (a BFS + levels)
+        if self.config.fill_order_penalty and self._stay_commits:
+            self._fill_order = FillOrder(commit_depth(goal_team >= 0, blocked))
         self._obs.place_agents(self._cells, self._teams)
         self._committed = np.zeros(n, dtype=bool)
         self._last_action = np.full(n, STAY, dtype=np.int64)
@@ -210,9 +220,14 @@ class GridWorld:
         committed = was
         if fresh.size:
             committed = was | newly
+            rewards[fresh] = cfg.commit_reward
+            if self._fill_order is not None:  # judged on the state before this step's commits
+                due = self._fill_order.committable(~self.covered & (self._goal_team >= 0),
+                                                   self._passable(was))
+                rows, cols = self._pos[fresh, 0], self._pos[fresh, 1]
+                rewards[fresh] -= cfg.fill_order_penalty * ~due[rows, cols]
             self._covered_flat[cells[fresh]] = True
             self._n_covered += int(fresh.size)
-            rewards[fresh] = cfg.commit_reward
             if cfg.shallow_commit_penalty and self._stay_commits:
                 rewards[fresh] -= cfg.shallow_commit_penalty * self._shallow(fresh)
             self._obs.cover_goals(cells[fresh], self._teams[fresh])
@@ -233,6 +248,12 @@ class GridWorld:
             truncated=timeout and not finished,
             collisions=collisions,
         )
+
+    def _passable(self, committed: np.ndarray) -> np.ndarray:
+        """bool (H, W): cells not blocked for good (no obstacle, no `committed` agent)."""
+        free = ~self._obstacles
+        free[self._pos[committed, 0], self._pos[committed, 1]] = False
+        return free
 
     def _shallow(self, agents: np.ndarray) -> np.ndarray:
         """bool (m,): the cell beyond each committing agent, along its last move, is still an

@@ -187,9 +187,14 @@ def _fit_count(
 
 def random_pattern_of_kind(
     rng: np.random.Generator, kind: str, height: int, width: int, max_goals: int,
-    min_goals: int = 1,
+    min_goals: int = 1, inner_goals: bool = False,
 ) -> np.ndarray:
-    """Bool (H, W) random pattern of one kind with between min_goals and max_goals goals."""
+    """Bool (H, W) random pattern of one kind with between min_goals and max_goals goals.
+
+    `inner_goals` keeps the goals that touch no outside cell (the middle of a filled blob, the
+    inner layer of a closed thick outline): under the "stay" rule agents cross uncovered goals,
+    so they can be reached; without it the pattern keeps only what `coverable` keeps.
+    """
     if kind not in _KINDS:
         raise ValueError(f"unknown pattern kind {kind!r}; known kinds: {', '.join(_KINDS)}")
     if height < 1 or width < 1:
@@ -209,12 +214,13 @@ def random_pattern_of_kind(
             break
         budget = -(-(target - have) // max(1, parts - i))
         choices[rng.integers(len(choices))](rng, mask, budget)
-    return _fit_count(rng, coverable(mask), min_goals, max_goals)
+    return _fit_count(rng, mask if inner_goals else coverable(mask), min_goals, max_goals)
 
 
 def random_pattern(
-    rng: np.random.Generator, height: int, width: int, max_goals: int, min_goals: int = 1
+    rng: np.random.Generator, height: int, width: int, max_goals: int, min_goals: int = 1,
+    inner_goals: bool = False,
 ) -> np.ndarray:
     """Bool (H, W) training pattern of a random kind; a fresh draw every call."""
     kind = _KINDS[rng.integers(len(_KINDS))]
-    return random_pattern_of_kind(rng, kind, height, width, max_goals, min_goals)
+    return random_pattern_of_kind(rng, kind, height, width, max_goals, min_goals, inner_goals)

@@ -124,6 +124,36 @@ def test_shallow_penalty_is_off_by_default_and_under_enter() -> None:
     assert w.step(act(RIGHT)).rewards.tolist() == [10.0]
 
 
+def ring_world(positions: list[tuple[int, int]], **cfg: float | str) -> GridWorld:
+    """7 × 7: the outline of a 5 × 5 square of goals with one more goal at its centre."""
+    g = np.zeros((7, 7), dtype=bool)
+    g[1:6, 1:6] = True
+    g[2:5, 2:5] = False
+    g[3, 3] = True
+    w = GridWorld(WorldConfig(k=1, **cfg), seed=0)  # type: ignore[arg-type]
+    w.reset(g, n_agents=len(positions), positions=np.array(positions))
+    return w
+
+
+def test_fill_order_penalty_holds_the_ring_until_its_inside_is_full() -> None:
+    # (1, 3) is the only way in to the cell below it, and so to the open centre; the corner
+    # (1, 1) leads nowhere deeper; the centre is the deepest goal.
+    w = ring_world([(1, 3), (1, 1), (3, 3)], fill_order_penalty=3.0)
+    assert w.step(act(STAY, STAY, STAY)).rewards.tolist() == [7.0, 10.0, 10.0]
+    w = ring_world([(1, 3), (3, 3)], fill_order_penalty=3.0)
+    assert w.step(act(LEFT, STAY)).rewards.tolist() == pytest.approx([-0.05, 10.0])
+    w.step(act(RIGHT, STAY))  # back onto (1, 3); moving never commits
+    assert w.step(act(STAY, STAY)).rewards.tolist() == [10.0, 0.0]  # now it is due
+
+
+def test_fill_order_penalty_is_off_by_default_and_under_enter() -> None:
+    assert ring_world([(1, 3), (3, 3)]).step(act(STAY, STAY)).rewards.tolist() == [10.0, 10.0]
+    w = ring_world([(1, 2), (3, 3)], commit_on="enter", fill_order_penalty=3.0)
+    assert w.step(act(RIGHT, STAY)).rewards.tolist() == [10.0, 10.0]
+    with pytest.raises(ValueError, match="penalties"):
+        WorldConfig(fill_order_penalty=-1.0)
+
+
 def test_run_directories_without_the_rule_load_as_enter(tmp_path: Path) -> None:
     run = RunDir(tmp_path / "run", get_preset("tiny"))
     run.close()

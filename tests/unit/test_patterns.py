@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -53,7 +55,7 @@ def test_all_kinds_are_drawn(monkeypatch: pytest.MonkeyPatch) -> None:
     seen: list[str] = []
     real = patterns.random_pattern_of_kind
 
-    def spy(rng: np.random.Generator, kind: str, *args: int) -> np.ndarray:
+    def spy(rng: np.random.Generator, kind: str, *args: Any) -> np.ndarray:
         seen.append(kind)
         return real(rng, kind, *args)
 
@@ -99,3 +101,23 @@ def test_bad_arguments() -> None:
         random_pattern(rng, 10, 10, 5, min_goals=0)
     with pytest.raises(ValueError):
         random_pattern(rng, 10, 10, 5, min_goals=6)
+
+
+def _sealed_goals(m: np.ndarray) -> int:
+    """Goals with no 4-neighbour in the outside region (the inside of blobs, inner layers)."""
+    outside = np.pad(patterns._outside(m), 1)
+    touches = outside[:-2, 1:-1] | outside[2:, 1:-1] | outside[1:-1, :-2] | outside[1:-1, 2:]
+    return int((m & ~touches).sum())
+
+
+def test_inner_goals_keep_the_middle_of_blobs_and_inner_layers() -> None:
+    # Outlines only by default; with inner_goals the same draws keep goals behind other goals.
+    plain = [random_pattern_of_kind(np.random.default_rng(s), "blobs", 32, 32, 120, 60)
+             for s in range(40)]
+    inner = [random_pattern_of_kind(np.random.default_rng(s), "blobs", 32, 32, 120, 60,
+                                    inner_goals=True) for s in range(40)]
+    # (trimming to the budget can leave a stray one by default: a dropped cell splits the outside)
+    assert sum(_sealed_goals(m) for m in plain) <= 10
+    assert sum(_sealed_goals(m) for m in inner) >= 400
+    assert sum(_sealed_goals(m) > 0 for m in inner) >= 30
+    assert all(60 <= m.sum() <= 120 for m in inner)
