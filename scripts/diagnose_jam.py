@@ -46,9 +46,8 @@ def main() -> None:
     result = run_episode(world, goals, policy, a.steps, n_agents=a.agents)
 
     pos, done = world.positions, world.committed
-    free = ~world.obstacles
-    free[pos[done, 0], pos[done, 1]] = False
-    open_goals = goals & ~world.covered
+    free = ~world.blocked_for_good()
+    open_goals = world.open_goals()
     labels, count = ndimage.label(free)
     live = np.flatnonzero(~done)
     agents_in = np.bincount(labels[pos[live, 0], pos[live, 1]], minlength=count + 1)

@@ -222,8 +222,7 @@ class GridWorld:
             committed = was | newly
             rewards[fresh] = cfg.commit_reward
             if self._fill_order is not None:  # judged on the state before this step's commits
-                due = self._fill_order.committable(~self.covered & (self._goal_team >= 0),
-                                                   self._passable(was))
+                due = self._fill_order.committable(self.open_goals(), ~self.blocked_for_good())
                 rows, cols = self._pos[fresh, 0], self._pos[fresh, 1]
                 rewards[fresh] -= cfg.fill_order_penalty * ~due[rows, cols]
             self._covered_flat[cells[fresh]] = True
@@ -248,12 +247,6 @@ class GridWorld:
             truncated=timeout and not finished,
             collisions=collisions,
         )
-
-    def _passable(self, committed: np.ndarray) -> np.ndarray:
-        """bool (H, W): cells not blocked for good (no obstacle, no `committed` agent)."""
-        free = ~self._obstacles
-        free[self._pos[committed, 0], self._pos[committed, 1]] = False
-        return free
 
     def _shallow(self, agents: np.ndarray) -> np.ndarray:
         """bool (m,): the cell beyond each committing agent, along its last move, is still an
@@ -314,6 +307,16 @@ class GridWorld:
     def obstacles(self) -> np.ndarray:
         """bool (H, W): obstacle cells."""
         return _read_only(self._obstacles)
+
+    def blocked_for_good(self) -> np.ndarray:
+        """bool (H, W): cells no agent will enter again (obstacles, committed agents)."""
+        blocked = self._obstacles.copy()
+        blocked[self._pos[self._committed, 0], self._pos[self._committed, 1]] = True
+        return blocked
+
+    def open_goals(self) -> np.ndarray:
+        """bool (H, W): goals of any team not yet covered."""
+        return (self._goal_team >= 0) & ~self.covered
 
     def completion(self) -> float:
         """Covered goals / all goals (all teams); 1.0 when there are no goals."""

@@ -52,7 +52,7 @@ class OraclePolicy:
     def _assign(self, world: GridWorld) -> None:
         self.target = world.positions.copy()
         self.assigned[:] = False
-        free_goal = self._open_goals(world)
+        free_goal = world.open_goals()
         for team in np.unique(world.teams):
             agents = np.flatnonzero((world.teams == team) & ~world.committed)
             goals = np.argwhere(free_goal & (world.goal_team == team))
@@ -76,17 +76,10 @@ class OraclePolicy:
         self.t += 1
         # Once per step for both the routing and the commit gate: what is blocked for good,
         # which goals are open, and whose turn has come.
-        blocked, open_goal = self._blocked(world), self._open_goals(world)
+        blocked, open_goal = world.blocked_for_good(), world.open_goals()
         ready = self.order.committable(open_goal, ~blocked)
         action = self._route(world, blocked, ready)
         return self._gate(world, action, ready, ~blocked, open_goal)
-
-    def _blocked(self, world: GridWorld) -> np.ndarray:
-        """bool (H, W): cells no agent will ever enter again (obstacles, committed agents)."""
-        blocked = world.obstacles.copy()
-        pos = world.positions
-        blocked[pos[world.committed, 0], pos[world.committed, 1]] = True
-        return blocked
 
     def _route(self, world: GridWorld, blocked: np.ndarray, ready: np.ndarray) -> np.ndarray:
         """Shortest moves that avoid cells blocked for good and, under "enter", every uncovered
@@ -138,9 +131,6 @@ class OraclePolicy:
         on_ready = ready[at] & (world.goal_team[at] == world.teams)
         settle = ((dr == 0) & (dc == 0)) | (self.detour & on_ready)
         return np.where(settle, STAY, action)
-
-    def _open_goals(self, world: GridWorld) -> np.ndarray:
-        return (world.goal_team >= 0) & ~world.covered
 
     def _gate(
         self, world: GridWorld, action: np.ndarray, ready: np.ndarray, free: np.ndarray,
