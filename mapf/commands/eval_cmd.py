@@ -47,8 +47,10 @@ def add_parser(sub: Any) -> None:
                    help="commit rule (default: the run's own; stay without RUN_DIR)")
     p.add_argument("--json", type=Path, default=None, help="write the summary here")
     p.add_argument("--target", type=Path, default=None,
-                   help="θ⁻ file for the learned policy (default RUN_DIR/target.pt), e.g. a "
-                        "snapshot RUN_DIR/snapshots/target-015.1min.pt")
+                   help="network file for the learned policy (default RUN_DIR/average.pt, "
+                        "the tail average θ̄, when the run has one, else RUN_DIR/target.pt), "
+                        "e.g. RUN_DIR/target.pt (the last θ⁻) or a snapshot "
+                        "RUN_DIR/snapshots/target-015.1min.pt")
     p.add_argument("--gif", type=Path, default=None, help="write the first episode as a GIF")
     p.add_argument("--plot", type=Path, default=None, help="completion-over-time PNG")
     p.set_defaults(func=run)

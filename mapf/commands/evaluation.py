@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -10,6 +11,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from mapf.commands.targets import AVERAGE, TARGET
 from mapf.learn.ensemble import NetSpec, SlotEnsemble
 from mapf.learn.evaluate import (
     EpisodeResult,
@@ -64,12 +66,19 @@ class PatternSpec:
                                                                    goals_range[0])
 
 
+def default_network(run_dir: Path) -> Path:
+    """RUN_DIR/average.pt when training wrote one, else RUN_DIR/target.pt."""
+    average = run_dir / AVERAGE
+    return average if average.is_file() else run_dir / TARGET
+
+
 def load_target(
     run_dir: Path, target: Path | None = None
 ) -> tuple[torch.Tensor, NetSpec, dict[str, Any]]:
-    """θ⁻ and its network shape, as written by training: RUN_DIR/target.pt, or `target`
-    (a snapshot such as RUN_DIR/snapshots/target-015.1min.pt)."""
-    path = Path(target) if target is not None else Path(run_dir) / "target.pt"
+    """The learned network and its shape, as written by training: RUN_DIR/average.pt (θ̄, the
+    tail average) when the run has one, else RUN_DIR/target.pt (θ⁻), or `target` (such as
+    RUN_DIR/target.pt or a snapshot RUN_DIR/snapshots/target-015.1min.pt)."""
+    path = Path(target) if target is not None else default_network(Path(run_dir))
     if not path.is_file():
         raise FileNotFoundError(f"no trained θ⁻ at {path}")
     data = torch.load(path, map_location="cpu")
@@ -92,14 +101,16 @@ def make_policy(
     name: str, seed: int, run_dir: Path | None, cfg: TrainConfig | None,
     target: Path | None = None,
 ) -> Policy:
-    """learned (θ⁻, or the snapshot `target`), slots (the team's own networks), or a
-    baseline by name."""
+    """learned (θ̄ or θ⁻ as `default_network` picks, or the file `target`), slots (the team's
+    own networks), or a baseline by name."""
     if name in ("learned", "slots"):
         if run_dir is None or cfg is None:
             raise ValueError(f"--policy {name} needs RUN_DIR (or --policy random|greedy|oracle)")
-        flat, spec, _ = load_target(run_dir, target)
+        path = Path(target) if target is not None else default_network(Path(run_dir))
+        flat, spec, _ = load_target(run_dir, path)
         if name == "slots":
             return SlotsPolicy(load_slots(run_dir, spec, cfg.slots))
+        print(f"learned: {path}", file=sys.stderr)
         return LearnedPolicy(flat, spec, seed=seed)
     return make_baseline(name, seed=seed)
 

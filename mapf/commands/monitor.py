@@ -12,6 +12,7 @@ import numpy as np
 import torch
 import zenoh
 
+from mapf.commands.targets import TARGET, write_network
 from mapf.learn.ensemble import init_flat
 from mapf.learn.presets import TrainConfig
 from mapf.learn.runner import net_spec
@@ -159,16 +160,9 @@ class Monitor:
     def save_target(self) -> None:
         """target.pt in `train --local`'s format (what `mapf eval` loads), written atomically."""
         assert self.target_flat is not None
-        path = self.run_dir.path / "target.pt"
-        tmp = path.with_name("target.pt.tmp")
-        torch.save({
-            "flat": self.target_flat,
-            "spec": {"obs_dim": self.spec.obs_dim, "n_actions": self.spec.n_actions,
-                     "hidden": list(self.spec.hidden)},
-            "version": self.target_version, "k": self.cfg.k,
-            "env_steps": int(self.total(ENV_WORKER, "env_steps")),
-        }, tmp)
-        tmp.replace(path)
+        write_network(self.run_dir.path / TARGET, self.target_flat, net_spec(self.cfg),
+                      version=self.target_version, k=self.cfg.k,
+                      env_steps=int(self.total(ENV_WORKER, "env_steps")))
 
     # ---- the end ---------------------------------------------------------------------------
     def summary(self) -> dict[str, Any]:

@@ -18,6 +18,7 @@ from mapf.commands import zero_shot
 from mapf.commands.argtypes import non_negative_int, positive_float, positive_int
 from mapf.commands.final_eval import final_evaluation
 from mapf.commands.progress import Progress
+from mapf.commands.targets import TARGET, RunAverage, run_fraction, write_network
 from mapf.commands.zero_shot import ProbeClock, ZeroShotProbe
 from mapf.learn.presets import TrainConfig, get_preset
 from mapf.learn.runner import LocalRunner
@@ -109,20 +110,25 @@ def run(args: argparse.Namespace) -> int:
         runner.load_checkpoint(out / "checkpoint")
         print(f"resumed {out} at episode {runner.episode}, env step {runner.env_steps}")
     run_dir = RunDir(out, cfg, extra={"device": args.device, "runner": "local"})
-    train_loop(runner, run_dir, args.minutes, args.zero_shot_every)
+    average = RunAverage(cfg, run_dir.path, runner.spec)
+    train_loop(runner, run_dir, args.minutes, args.zero_shot_every, average)
     if not args.no_eval:
-        summary = final_evaluation(run_dir.path, runner.target_flat(), cfg)
+        print(f"evaluating {average.describe()}", flush=True)
+        summary = final_evaluation(run_dir.path, average.network(runner.target_flat()), cfg)
         print(json.dumps(summary))
     run_dir.close()
     return 0
 
 
 def train_loop(
-    runner: LocalRunner, run_dir: RunDir, minutes: float | None, zero_shot_every: float = 0.0
+    runner: LocalRunner, run_dir: RunDir, minutes: float | None, zero_shot_every: float = 0.0,
+    average: RunAverage | None = None,
 ) -> None:
     """Episodes until the budget ends or Ctrl-C; checkpoints on schedule and at the end; the
-    zero-shot probe every `zero_shot_every` minutes (its time counts in the budget)."""
+    zero-shot probe every `zero_shot_every` minutes (its time counts in the budget); each new
+    θ⁻ round offered to the tail average θ̄."""
     cfg = runner.cfg
+    average = average or RunAverage(cfg, run_dir.path, runner.spec)
     stop = {"now": False}
 
     def on_signal(signum: int, frame: FrameType | None) -> None:
@@ -144,8 +150,10 @@ def train_loop(
             metrics["wall_s"] = elapsed
             run_dir.log(metrics, runner.env_steps)
             progress.update(metrics)
+            fraction = run_fraction(elapsed, minutes, runner.episode, cfg.episodes)
+            average.offer(runner.target_flat(), runner.team.target_version, fraction)
             if runner.episode % cfg.checkpoint_every == 0:
-                save(runner, run_dir)
+                save(runner, run_dir, average)
             if clock.due(time.monotonic()):
                 log_probe(runner, run_dir, probe, start)
     finally:
@@ -154,7 +162,9 @@ def train_loop(
         signal.signal(signal.SIGTERM, old[1])
     # A last averaging round so evaluation uses the slots as they ended.
     runner.team.average_target(runner.team.target_version + 1)
-    save(runner, run_dir)
+    fraction = run_fraction(time.monotonic() - start, minutes, runner.episode, cfg.episodes)
+    average.offer(runner.target_flat(), runner.team.target_version, fraction)
+    save(runner, run_dir, average)
     print(f"stopped at episode {runner.episode}, {runner.env_steps} env steps; "
           f"run in {run_dir.path}")
 
@@ -172,28 +182,13 @@ def log_probe(runner: LocalRunner, run_dir: RunDir, probe: ZeroShotProbe, start:
     print(probe.describe(record), flush=True)
 
 
-def save(runner: LocalRunner, run_dir: RunDir) -> None:
+def save(runner: LocalRunner, run_dir: RunDir, average: RunAverage) -> None:
     runner.save_checkpoint(run_dir.checkpoint_dir)
     save_target(run_dir.path, runner)
+    average.save(runner.env_steps)
 
 
-def save_target(path: Path, runner: LocalRunner, name: str = "target.pt") -> None:
+def save_target(path: Path, runner: LocalRunner, name: str = TARGET) -> None:
     """θ⁻ with its network shape: everything `mapf eval` needs (atomically, as `name`)."""
-    final = path / name
-    final.parent.mkdir(parents=True, exist_ok=True)
-    tmp = final.with_name(final.name + ".tmp")
-    torch.save(
-        {
-            "flat": runner.target_flat(),
-            "spec": {
-                "obs_dim": runner.spec.obs_dim,
-                "n_actions": runner.spec.n_actions,
-                "hidden": list(runner.spec.hidden),
-            },
-            "version": runner.team.target_version,
-            "k": runner.cfg.k,
-            "env_steps": runner.env_steps,
-        },
-        tmp,
-    )
-    tmp.replace(final)
+    write_network(path / name, runner.target_flat(), runner.spec,
+                  version=runner.team.target_version, k=runner.cfg.k, env_steps=runner.env_steps)

@@ -18,8 +18,10 @@ from mapf.commands.final_eval import final_evaluation
 from mapf.commands.launcher import STOP_WAIT_S, Child, Launcher
 from mapf.commands.monitor import Monitor
 from mapf.commands.progress import Progress
+from mapf.commands.targets import RunAverage, run_fraction
 from mapf.commands.up_plan import TEAM, Plan, make_plan
 from mapf.commands.zero_shot import ProbeClock, ZeroShotProbe
+from mapf.learn.runner import net_spec
 from mapf.rundir import RunDir
 from mapf.wire.keys import ENV_WORKER
 from mapf.wire.session import Router, SessionError, open_session
@@ -126,17 +128,21 @@ def up(
         stack.callback(monitor.close)
         launcher = Launcher(run_dir.path / "logs")
         stack.callback(shut_down, launcher, monitor)  # runs first, also on a crash
-        failure = supervise(plan, launcher, monitor, stopper, minutes, zero_shot_every)
+        average = RunAverage(plan.cfg, run_dir.path, net_spec(plan.cfg))
+        failure = supervise(plan, launcher, monitor, stopper, minutes, zero_shot_every, average)
     if failure is not None:
         print(f"mapf up: {failure}", file=sys.stderr)
         return 1
-    target = monitor.ensure_target()
+    average.offer(monitor.target_flat, monitor.target_version, 1.0)
+    average.save(int(monitor.total(ENV_WORKER, "env_steps")))
+    target = average.network(monitor.ensure_target())
     print(f"stopped at episode {monitor.episodes}, {int(monitor.total(ENV_WORKER, 'env_steps'))} "
           f"env steps, θ⁻ version {monitor.target_version}; run in {run_dir.path}", flush=True)
     if no_eval or monitor.episodes == 0:
         return 0
     stopper.restore()  # a second Ctrl-C may interrupt the evaluation
     try:
+        print(f"evaluating {average.describe()}", flush=True)
         print(json.dumps(final_evaluation(run_dir.path, target, plan.cfg)))
     except KeyboardInterrupt:
         print("mapf up: final evaluation interrupted", file=sys.stderr)
@@ -146,7 +152,7 @@ def up(
 
 def supervise(
     plan: Plan, launcher: Launcher, monitor: Monitor, stopper: Stopper, minutes: float | None,
-    zero_shot_every: float,
+    zero_shot_every: float, average: RunAverage,
 ) -> str | None:
     """Start every service, wait for them, train; a failure message if a child died."""
     for s in plan.services:
@@ -157,7 +163,7 @@ def supervise(
     if failure is not None or stopper.reason is not None:
         return failure
     monitor.fetch_target()  # θ⁻ version 0 at once: target.pt exists from the start
-    failure = train(plan, launcher, monitor, stopper, minutes, zero_shot_every)
+    failure = train(plan, launcher, monitor, stopper, minutes, zero_shot_every, average)
     if failure is None:
         monitor.fetch_target()  # the newest θ⁻, before the averager goes
     return failure
@@ -197,10 +203,11 @@ def wait_until_up(launcher: Launcher, monitor: Monitor, stopper: Stopper) -> str
 
 def train(
     plan: Plan, launcher: Launcher, monitor: Monitor, stopper: Stopper, minutes: float | None,
-    zero_shot_every: float,
+    zero_shot_every: float, average: RunAverage,
 ) -> str | None:
     """Progress until the budget, the episodes, a signal or ctl/stop; a message on a crash.
-    The zero-shot probe runs here, on the newest θ⁻, every `zero_shot_every` minutes."""
+    The zero-shot probe runs here, on the newest θ⁻, every `zero_shot_every` minutes; each
+    new θ⁻ is offered to the tail average θ̄ (average.pt, saved as it grows)."""
     monitor.start_clock()
     start = time.monotonic()
     deadline = start + minutes * 60 if minutes else None
@@ -212,6 +219,12 @@ def train(
         while reason is None:
             for rec in monitor.poll():
                 progress.update(rec)
+            fraction = run_fraction(time.monotonic() - start, minutes, monitor.episodes,
+                                    plan.cfg.episodes)
+            rounds = average.rounds
+            average.offer(monitor.target_flat, monitor.target_version, fraction)
+            if average.rounds > rounds:
+                average.save(int(monitor.total(ENV_WORKER, "env_steps")))
             for c in launcher.exited():
                 if not (c in envs and c.popen.returncode == 0):  # an env done with its episodes
                     return describe_exit(c)

@@ -35,3 +35,37 @@ def slot_weighted_mean(
         if c > 0:
             acc += s.to(device=first.device, dtype=torch.float64)
     return (acc / total).to(first.dtype)
+
+
+class TailAverage:
+    """θ̄: the running mean of the θ⁻ rounds offered to it (weight averaging along the run's
+    tail, as in stochastic weight averaging); each θ⁻ version counts once."""
+
+    def __init__(self) -> None:
+        self._sum: torch.Tensor | None = None
+        self.count = 0
+        self.last_version = -1
+
+    def add(self, flat: torch.Tensor, version: int) -> bool:
+        """Add θ⁻ of `version` unless that version (or a newer one) is in already."""
+        if version <= self.last_version:
+            return False
+        if self._sum is not None and self._sum.shape != flat.shape:
+            raise ValueError(f"TailAverage: θ⁻ of shape {tuple(flat.shape)}, "
+                             f"the average holds {tuple(self._sum.shape)}")
+        # float64: hundreds of rounds of small differences must not round away.
+        f = flat.detach().to("cpu", torch.float64)
+        self._sum = f.clone() if self._sum is None else self._sum + f
+        self.count += 1
+        self.last_version = version
+        return True
+
+    def mean(self) -> torch.Tensor:
+        if self._sum is None:
+            raise ValueError("TailAverage: nothing averaged yet")
+        return (self._sum / self.count).to(torch.float32)
+
+    def restore(self, mean: torch.Tensor, count: int, last_version: int) -> None:
+        """Continue an average written earlier (a resumed run)."""
+        self._sum = mean.detach().to("cpu", torch.float64) * count
+        self.count, self.last_version = int(count), int(last_version)

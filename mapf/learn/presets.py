@@ -30,6 +30,10 @@ class TrainConfig(BaseModel):
     # Training patterns keep goals that touch no outside cell (filled blobs, the inner layer
     # of closed thick outlines, as in the test shapes); False keeps outlines only (`coverable`).
     inner_goals: bool = False
+    # Each episode's pattern is drawn on a centred square canvas whose side is the grid's side
+    # × U(pattern_extent_min, 1) (the test shapes sit in a centred frame; agents outside the
+    # canvas start with nothing in view and must search). 1.0 = the whole grid.
+    pattern_extent_min: float = Field(1.0, gt=0, le=1)
     # Scale randomisation (issue 16): with density_max set, an episode's goal count is its
     # area × a density drawn from [density_min, density_max] (clipped to [goals_min,
     # goals_max]); bodies = goals × (1 + U(0, extra_agents_max)); the episode lasts
@@ -58,6 +62,9 @@ class TrainConfig(BaseModel):
     # independent slots; 1 = FedAvg's reset). It bounds how far slots drift apart, which is
     # what keeps their mean a good network.
     slot_pull: float = Field(1.0, ge=0, le=1)
+    # θ̄ (average.pt, what evaluation uses when present): the mean of every θ⁻ round after
+    # this fraction of the run (of --minutes, else of the episodes). None = evaluate θ⁻.
+    target_average_from: float | None = Field(None, ge=0, lt=1)
     chunk_slots: int = Field(64, ge=1)
     # Exploration: ε decays linearly per episode over the first eps_decay_episodes.
     eps_start: float = Field(0.5, ge=0, le=1)
@@ -86,7 +93,7 @@ PRESETS: dict[str, TrainConfig] = {
         name="tiny", k=2, size_min=10, size_max=12, goals_min=3, goals_max=8, max_steps=40,
         eval_size=12, slots=8, hidden=(64, 64), lr=1e-3, batch_size=32, replay_capacity=20_000,
         min_replay=200, target_every=200, eps_decay_episodes=60, episodes=120,
-        checkpoint_every=50, eval_episodes=20,
+        checkpoint_every=50, eval_episodes=20, target_average_from=0.5,
     ),
     # Chosen by measurement on 2 CPU cores (docs/assumptions.md, docs/learning.md): 8 slots
     # train twice as many env steps per minute as 16 at equal or better completion; k=5
@@ -105,7 +112,7 @@ PRESETS: dict[str, TrainConfig] = {
         lr_decay_updates=110_000, gamma=0.95, batch_size=32,
         replay_capacity=200_000, min_replay=2_000, target_every=500, eps_start=0.5,
         eps_end=0.01, eps_decay_episodes=250, episodes=20_000, checkpoint_every=100,
-        eval_episodes=100,
+        eval_episodes=100, target_average_from=0.5,
     ),
     "paper": TrainConfig(
         name="paper", k=4, size_min=150, size_max=150, goals_min=50, goals_max=700,

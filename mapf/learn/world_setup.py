@@ -42,16 +42,34 @@ class EpisodeLayout:
 def sample_training_episode(cfg: TrainConfig, rng: np.random.Generator) -> EpisodeLayout:
     """Domain randomisation: a fresh grid size, pattern, body count and length every episode."""
     size = int(rng.integers(cfg.size_min, cfg.size_max + 1))
-    lo, hi = cfg.goals_min, min(cfg.goals_max, size * size // 2)
+    canvas = _canvas_side(size, cfg.pattern_extent_min, rng)
+    lo, hi = cfg.goals_min, min(cfg.goals_max, max(1, canvas * canvas // 2))
     if cfg.density_max is not None:
         density = rng.uniform(cfg.density_min, cfg.density_max)
         lo = hi = int(np.clip(round(density * size * size), cfg.goals_min, hi))
-    goals = random_pattern(rng, size, size, hi, min(lo, hi), inner_goals=cfg.inner_goals)
+    drawn = random_pattern(rng, canvas, canvas, hi, min(lo, hi), inner_goals=cfg.inner_goals)
+    goals = centred_in(drawn, size)
     n_goals = int(goals.sum())
     extra = rng.uniform(0.0, cfg.extra_agents_max) if cfg.extra_agents_max > 0 else 0.0
     n_agents = min(int(round(n_goals * (1.0 + extra))), size * size)
     steps = max(cfg.max_steps, int(round(cfg.steps_per_side * size)))
     return EpisodeLayout(goals=goals, n_agents=max(n_agents, 1), max_steps=steps)
+
+
+def _canvas_side(size: int, extent_min: float, rng: np.random.Generator) -> int:
+    """Side of the square the pattern is drawn on: size × U(extent_min, 1), at least 4 cells."""
+    if extent_min >= 1.0:
+        return size  # no draw: runs without the setting keep their random streams
+    return int(np.clip(round(size * rng.uniform(extent_min, 1.0)), min(4, size), size))
+
+
+def centred_in(pattern: np.ndarray, size: int) -> np.ndarray:
+    """Bool (size, size) with the square `pattern` in its middle (as the test shapes' frame)."""
+    out = np.zeros((size, size), dtype=bool)
+    top = (size - pattern.shape[0]) // 2
+    left = (size - pattern.shape[1]) // 2
+    out[top:top + pattern.shape[0], left:left + pattern.shape[1]] = pattern
+    return out
 
 
 def reset_training_episode(

@@ -12,7 +12,7 @@ from mapf.cli import main
 from mapf.commands.eval_cmd import commit_rule
 from mapf.commands.evaluation import default_goals_range
 from mapf.learn.presets import get_preset
-from mapf.learn.world_setup import sample_training_episode, world_config
+from mapf.learn.world_setup import centred_in, sample_training_episode, world_config
 from mapf.rundir import SETTINGS, RunDir, load_settings
 from mapf.world.grid import DOWN, LEFT, RIGHT, STAY, UP, GridWorld, WorldConfig
 
@@ -201,6 +201,37 @@ def test_training_draws_scale_density_bodies_and_length() -> None:
         assert 0.02 * side * side - 1 <= n_goals <= 0.05 * side * side + 1
         assert n_goals <= layout.n_agents <= round(1.5 * n_goals)
         assert layout.max_steps == max(cfg.max_steps, round(3.0 * side))
+
+
+def test_centred_in_puts_a_square_pattern_in_the_middle() -> None:
+    pattern = np.ones((4, 4), dtype=bool)
+    out = centred_in(pattern, 10)
+    assert out.sum() == 16 and out[3:7, 3:7].all()
+    assert np.array_equal(centred_in(pattern, 4), pattern)
+
+
+def outer_band_share(cfg_update: dict[str, float], seed: int = 1) -> float:
+    """Share of the goals of 60 training draws that lie in the grid's outer quarter band."""
+    cfg = get_preset("small").model_copy(update=cfg_update)
+    rng = np.random.default_rng(seed)
+    inside = total = 0
+    for _ in range(60):
+        goals = sample_training_episode(cfg, rng).goals
+        q = goals.shape[0] // 4
+        total += int(goals.sum())
+        inside += int(goals[q:-q, q:-q].sum())
+    return 1.0 - inside / total
+
+
+def test_pattern_extent_draws_the_goals_in_a_centred_square() -> None:
+    # With canvases of a third of the side or more, centred, few goals reach the outer band;
+    # over the whole grid (the default) a large share of them do.
+    assert outer_band_share({"pattern_extent_min": 0.34}) < 0.5 * outer_band_share({})
+    whole = get_preset("small")  # 1.0 draws nothing extra: old runs keep their random stream
+    a = sample_training_episode(whole, np.random.default_rng(2)).goals
+    b = sample_training_episode(whole.model_copy(update={"pattern_extent_min": 1.0}),
+                                np.random.default_rng(2)).goals
+    assert np.array_equal(a, b)
 
 
 def test_held_out_patterns_follow_the_training_densities() -> None:
