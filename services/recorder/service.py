@@ -5,21 +5,35 @@ from __future__ import annotations
 import time
 
 from mapf.commands.monitor import Monitor
+from mapf.commands.targets import RunAverage, run_fraction
+from mapf.learn.runner import net_spec
 from mapf.rundir import RunDir
+from mapf.wire.keys import ENV_WORKER
 from services.common import Shell
 from services.recorder.settings import RecorderSettings
 
 LOG_EVERY = 10  # episodes between progress lines in the log
 
 
+def offer_to_average(monitor: Monitor, average: RunAverage) -> None:
+    """The newest θ⁻ into θ̄ once the run is far enough into the preset's episodes."""
+    rounds = average.rounds
+    fraction = run_fraction(0.0, None, monitor.episodes, monitor.cfg.episodes)
+    average.offer(monitor.target_flat, monitor.target_version, fraction)
+    if average.rounds > rounds:
+        average.save(int(monitor.total(ENV_WORKER, "env_steps")))
+
+
 def run(settings: RecorderSettings, shell: Shell) -> int:
-    """metrics.jsonl/TensorBoard from episode results, target.pt from every θ⁻ broadcast."""
+    """metrics.jsonl/TensorBoard from episode results, target.pt from every θ⁻ broadcast,
+    average.pt (θ̄) from the broadcasts after `target_average_from` of the preset's episodes."""
     cfg = settings.train_config()
     run_dir = RunDir(settings.run_dir, cfg, extra={
         "runner": "recorder", "run": settings.run, "team": settings.team,
         "preset": settings.preset, "preset_overrides": settings.preset_overrides,
     })
     monitor = Monitor(shell.session, shell.keys, settings.team, run_dir, cfg)
+    average = RunAverage(cfg, run_dir.path, net_spec(cfg))
     shell.on_close(monitor)
     shell.add_gauges(lambda: {"episodes_logged": monitor.episodes,
                               "target_version": monitor.target_version})
@@ -39,6 +53,7 @@ def run(settings: RecorderSettings, shell: Shell) -> int:
             if time.monotonic() >= next_fetch:  # a lost broadcast is made up for here
                 monitor.fetch_target()
                 next_fetch = time.monotonic() + settings.target_every_s
+            offer_to_average(monitor, average)
         monitor.poll()
         monitor.write_counters(run_dir.path / "counters.json", exit_codes={})
     finally:

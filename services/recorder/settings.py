@@ -12,5 +12,5 @@ from services.settings import PresetSettings
 class RecorderSettings(PresetSettings):
     """MAPF_* settings of the recorder (see docs/services.md)."""
 
-    run_dir: Path = Path("runs/recorded")  # settings.json, metrics.jsonl, tb/, target.pt
+    run_dir: Path = Path("runs/recorded")  # metrics.jsonl, tb/, target.pt, average.pt
     target_every_s: float = Field(30.0, gt=0)  # also ask the averager for θ⁻ this often

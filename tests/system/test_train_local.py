@@ -29,7 +29,7 @@ def tiny_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.mark.slow
 def test_tiny_training_writes_a_complete_run_dir(tiny_run: Path) -> None:
-    for name in ("settings.json", "metrics.jsonl", "target.pt", "checkpoint/DONE",
+    for name in ("settings.json", "metrics.jsonl", "target.pt", "average.pt", "checkpoint/DONE",
                  "eval/summary.json", "eval/random_completion.png", "eval/x.gif",
                  "eval/x150_completion.png"):
         assert (tiny_run / name).exists(), name

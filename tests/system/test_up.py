@@ -108,6 +108,9 @@ def test_up_tiny_run_writes_a_run_dir_that_eval_reads(tmp_path: Path) -> None:
     assert "random/learned" in json.loads(done.stdout.strip().splitlines()[-1])
     target = torch.load(out / "target.pt")
     assert target["version"] >= 1 and target["k"] == settings["config"]["k"]  # rounds closed
+    average = torch.load(out / "average.pt")  # θ̄ from half the minutes on, what eval loads
+    assert average["rounds"] >= 1 and average["version"] <= target["version"]
+    assert "evaluating θ̄" in done.stdout
     assert_no_children(out, run)
 
     summary = tmp_path / "out.json"
