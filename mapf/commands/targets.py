@@ -37,16 +37,18 @@ def run_fraction(elapsed_s: float, minutes: float | None, episode: int, episodes
 
 class RunAverage:
     """θ̄ of one run: every θ⁻ round from `cfg.target_average_from` of the run on, averaged;
-    kept in RUN/average.pt (so a resumed run continues it)."""
+    kept in RUN/average.pt, which a resumed run (`resume`) continues and a new one replaces."""
 
-    def __init__(self, cfg: TrainConfig, run_dir: Path, spec: NetSpec) -> None:
+    def __init__(self, cfg: TrainConfig, run_dir: Path, spec: NetSpec, resume: bool) -> None:
         self.start = cfg.target_average_from
         self.path = Path(run_dir) / AVERAGE
         self.spec, self.k = spec, cfg.k
         self.average = TailAverage()
-        if self.start is not None and self.path.is_file():
+        if resume and self.start is not None and self.path.is_file():
             data = torch.load(self.path, map_location="cpu")
             self.average.restore(data["flat"], int(data["rounds"]), int(data["version"]))
+        elif not resume:  # an earlier run's θ̄ in this directory is not this run's
+            self.path.unlink(missing_ok=True)
 
     @property
     def rounds(self) -> int:
@@ -56,6 +58,10 @@ class RunAverage:
         """Take θ⁻ of `version` into θ̄ once the run is far enough (each version once)."""
         if flat is None or self.start is None or fraction < self.start:
             return
+        if version < self.average.last_version:  # θ⁻ numbering restarted: another team
+            log.warning("θ⁻ version %d after %d: θ̄ starts over", version,
+                        self.average.last_version)
+            self.average = TailAverage()
         if self.average.add(flat, version) and self.average.count == 1:
             log.info("θ̄: averaging θ⁻ from version %d (%.0f %% of the run)", version,
                      100 * fraction)

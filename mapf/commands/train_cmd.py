@@ -110,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
         runner.load_checkpoint(out / "checkpoint")
         print(f"resumed {out} at episode {runner.episode}, env step {runner.env_steps}")
     run_dir = RunDir(out, cfg, extra={"device": args.device, "runner": "local"})
-    average = RunAverage(cfg, run_dir.path, runner.spec)
+    average = RunAverage(cfg, run_dir.path, runner.spec, resume=bool(args.resume))
     train_loop(runner, run_dir, args.minutes, args.zero_shot_every, average)
     if not args.no_eval:
         print(f"evaluating {average.describe()}", flush=True)
@@ -128,7 +128,7 @@ def train_loop(
     zero-shot probe every `zero_shot_every` minutes (its time counts in the budget); each new
     θ⁻ round offered to the tail average θ̄."""
     cfg = runner.cfg
-    average = average or RunAverage(cfg, run_dir.path, runner.spec)
+    average = average or RunAverage(cfg, run_dir.path, runner.spec, resume=False)
     stop = {"now": False}
 
     def on_signal(signum: int, frame: FrameType | None) -> None:

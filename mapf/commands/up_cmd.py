@@ -128,7 +128,7 @@ def up(
         stack.callback(monitor.close)
         launcher = Launcher(run_dir.path / "logs")
         stack.callback(shut_down, launcher, monitor)  # runs first, also on a crash
-        average = RunAverage(plan.cfg, run_dir.path, net_spec(plan.cfg))
+        average = RunAverage(plan.cfg, run_dir.path, net_spec(plan.cfg), resume=False)
         failure = supervise(plan, launcher, monitor, stopper, minutes, zero_shot_every, average)
     if failure is not None:
         print(f"mapf up: {failure}", file=sys.stderr)

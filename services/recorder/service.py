@@ -33,7 +33,8 @@ def run(settings: RecorderSettings, shell: Shell) -> int:
         "preset": settings.preset, "preset_overrides": settings.preset_overrides,
     })
     monitor = Monitor(shell.session, shell.keys, settings.team, run_dir, cfg)
-    average = RunAverage(cfg, run_dir.path, net_spec(cfg))
+    # A recorder restarted on a running team continues its θ̄ (a new team restarts it).
+    average = RunAverage(cfg, run_dir.path, net_spec(cfg), resume=True)
     shell.on_close(monitor)
     shell.add_gauges(lambda: {"episodes_logged": monitor.episodes,
                               "target_version": monitor.target_version})

@@ -40,18 +40,23 @@ def test_run_average_starts_at_its_fraction_and_resumes(tmp_path: Path) -> None:
     assert cfg.target_average_from == 0.5
     spec = net_spec(cfg)
     one, two = torch.ones(spec_size(spec)), 3 * torch.ones(spec_size(spec))
-    average = RunAverage(cfg, tmp_path, spec)
+    average = RunAverage(cfg, tmp_path, spec, resume=False)
     average.offer(one * 50, version=1, fraction=0.2)  # before half the run: not taken
     assert average.rounds == 0 and not (tmp_path / AVERAGE).exists()
     fallback = torch.zeros(spec_size(spec))
     assert average.network(fallback) is fallback  # nothing averaged: evaluate θ⁻
     average.offer(one, version=2, fraction=0.5)
     average.save(env_steps=10)
-    resumed = RunAverage(cfg, tmp_path, spec)  # a resumed run continues the same mean
+    resumed = RunAverage(cfg, tmp_path, spec, resume=True)  # continues the same mean
     assert resumed.rounds == 1
     resumed.offer(two, version=3, fraction=0.9)
     assert torch.allclose(resumed.network(fallback), 2 * torch.ones(spec_size(spec)))
-    off = RunAverage(cfg.model_copy(update={"target_average_from": None}), tmp_path, spec)
+    fresh = RunAverage(cfg, tmp_path, spec, resume=False)  # a new run in the same directory
+    assert fresh.rounds == 0 and not (tmp_path / AVERAGE).exists()  # eval won't load it
+    resumed.offer(one, version=1, fraction=1.0)  # versions start again: another team
+    assert resumed.rounds == 1 and torch.allclose(resumed.network(fallback), one)
+    off = RunAverage(cfg.model_copy(update={"target_average_from": None}), tmp_path, spec,
+                     resume=True)
     off.offer(two, version=4, fraction=1.0)
     assert off.rounds == 0
 
