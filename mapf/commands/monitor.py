@@ -12,7 +12,7 @@ import numpy as np
 import torch
 import zenoh
 
-from mapf.commands.targets import TARGET, write_network
+from mapf.commands.targets import TARGET, RunAverage, write_network
 from mapf.learn.ensemble import init_flat
 from mapf.learn.presets import TrainConfig
 from mapf.learn.runner import net_spec
@@ -156,6 +156,11 @@ class Monitor:
             self.target_flat = init_flat(net_spec(self.cfg), self.cfg.seed)
             self.save_target()
         return self.target_flat
+
+    def offer_target(self, average: RunAverage, fraction: float) -> None:
+        """The newest θ⁻ into the run's θ̄, and average.pt rewritten when it was taken."""
+        if average.offer(self.target_flat, self.target_version, fraction):
+            average.save(int(self.total(ENV_WORKER, "env_steps")))
 
     def save_target(self) -> None:
         """target.pt in `train --local`'s format (what `mapf eval` loads), written atomically."""

@@ -54,17 +54,21 @@ class RunAverage:
     def rounds(self) -> int:
         return self.average.count
 
-    def offer(self, flat: torch.Tensor | None, version: int, fraction: float) -> None:
-        """Take θ⁻ of `version` into θ̄ once the run is far enough (each version once)."""
+    def offer(self, flat: torch.Tensor | None, version: int, fraction: float) -> bool:
+        """Take θ⁻ of `version` into θ̄ once the run is far enough (each version once);
+        whether it was taken."""
         if flat is None or self.start is None or fraction < self.start:
-            return
+            return False
         if version < self.average.last_version:  # θ⁻ numbering restarted: another team
             log.warning("θ⁻ version %d after %d: θ̄ starts over", version,
                         self.average.last_version)
             self.average = TailAverage()
-        if self.average.add(flat, version) and self.average.count == 1:
+        if not self.average.add(flat, version):
+            return False
+        if self.average.count == 1:
             log.info("θ̄: averaging θ⁻ from version %d (%.0f %% of the run)", version,
                      100 * fraction)
+        return True
 
     def save(self, env_steps: int) -> None:
         if self.average.count == 0:

@@ -133,8 +133,7 @@ def up(
     if failure is not None:
         print(f"mapf up: {failure}", file=sys.stderr)
         return 1
-    average.offer(monitor.target_flat, monitor.target_version, 1.0)
-    average.save(int(monitor.total(ENV_WORKER, "env_steps")))
+    monitor.offer_target(average, 1.0)
     target = average.network(monitor.ensure_target())
     print(f"stopped at episode {monitor.episodes}, {int(monitor.total(ENV_WORKER, 'env_steps'))} "
           f"env steps, θ⁻ version {monitor.target_version}; run in {run_dir.path}", flush=True)
@@ -219,12 +218,8 @@ def train(
         while reason is None:
             for rec in monitor.poll():
                 progress.update(rec)
-            fraction = run_fraction(time.monotonic() - start, minutes, monitor.episodes,
-                                    plan.cfg.episodes)
-            rounds = average.rounds
-            average.offer(monitor.target_flat, monitor.target_version, fraction)
-            if average.rounds > rounds:
-                average.save(int(monitor.total(ENV_WORKER, "env_steps")))
+            monitor.offer_target(average, run_fraction(time.monotonic() - start, minutes,
+                                                       monitor.episodes, plan.cfg.episodes))
             for c in launcher.exited():
                 if not (c in envs and c.popen.returncode == 0):  # an env done with its episodes
                     return describe_exit(c)

@@ -8,20 +8,10 @@ from mapf.commands.monitor import Monitor
 from mapf.commands.targets import RunAverage, run_fraction
 from mapf.learn.runner import net_spec
 from mapf.rundir import RunDir
-from mapf.wire.keys import ENV_WORKER
 from services.common import Shell
 from services.recorder.settings import RecorderSettings
 
 LOG_EVERY = 10  # episodes between progress lines in the log
-
-
-def offer_to_average(monitor: Monitor, average: RunAverage) -> None:
-    """The newest θ⁻ into θ̄ once the run is far enough into the preset's episodes."""
-    rounds = average.rounds
-    fraction = run_fraction(0.0, None, monitor.episodes, monitor.cfg.episodes)
-    average.offer(monitor.target_flat, monitor.target_version, fraction)
-    if average.rounds > rounds:
-        average.save(int(monitor.total(ENV_WORKER, "env_steps")))
 
 
 def run(settings: RecorderSettings, shell: Shell) -> int:
@@ -54,7 +44,8 @@ def run(settings: RecorderSettings, shell: Shell) -> int:
             if time.monotonic() >= next_fetch:  # a lost broadcast is made up for here
                 monitor.fetch_target()
                 next_fetch = time.monotonic() + settings.target_every_s
-            offer_to_average(monitor, average)
+            # No time budget here: how far the run is counts the preset's episodes.
+            monitor.offer_target(average, run_fraction(0.0, None, monitor.episodes, cfg.episodes))
         monitor.poll()
         monitor.write_counters(run_dir.path / "counters.json", exit_codes={})
     finally:
