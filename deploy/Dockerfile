@@ -58,14 +58,15 @@ ENV VIRTUAL_ENV=/opt/venv \
     PYTHONUNBUFFERED=1 \
     PYTHONDONTWRITEBYTECODE=1 \
     MPLBACKEND=Agg
-COPY --from=build /opt/venv /opt/venv
 # /data/checkpoints and /data/runs are where compose mounts the replay's and the recorder's
 # named volumes (MAPF_CHECKPOINT_DIR, MAPF_RUN_DIR): an empty named volume takes the
-# directory's owner, so the non-root user can write to it.
+# directory's owner, so the non-root user can write to it. Before the virtualenv: a source
+# change then rebuilds only the last layer.
 RUN groupadd --system --gid 10001 mapf \
  && useradd --system --uid 10001 --gid mapf --create-home --home-dir /home/mapf mapf \
  && mkdir -p /data/checkpoints /data/runs \
  && chown -R mapf:mapf /data
+COPY --from=build /opt/venv /opt/venv
 USER mapf
 WORKDIR /home/mapf
 # No ENTRYPOINT: compose's `command: ["python", "-m", "services.<name>"]` runs as given.

@@ -38,19 +38,44 @@ apt_install() {
   }
 }
 
+# overlay2 where the kernel and the backing filesystem allow it, else vfs. Under vfs every
+# image layer and every container is a full copy of the filesystem (1.5 GB each for this
+# image: a scaled team of 8 containers needs ~25 GB); overlay2 stores only the differences.
+# MAPF_E2E_STORAGE_DRIVER names one driver and skips the other.
 start_engine() {
   if docker info >/dev/null 2>&1; then return 0; fi
   command -v dockerd >/dev/null 2>&1 || { log "installing docker.io"; apt_install docker.io; }
-  log "starting dockerd (vfs storage, --iptables=false); log in $STATE/dockerd.log"
-  dockerd --storage-driver=vfs --iptables=false >"$STATE/dockerd.log" 2>&1 &
-  echo $! >"$STATE/dockerd.pid"
-  for _ in $(seq 120); do
-    docker info >/dev/null 2>&1 && return 0
-    kill -0 "$(cat "$STATE/dockerd.pid")" 2>/dev/null || break
-    sleep 0.5
+  local driver
+  for driver in ${MAPF_E2E_STORAGE_DRIVER:-overlay2 vfs}; do
+    log "starting dockerd ($driver storage, --iptables=false); log in $STATE/dockerd.log"
+    dockerd --storage-driver="$driver" --iptables=false >"$STATE/dockerd.log" 2>&1 &
+    echo $! >"$STATE/dockerd.pid"
+    for _ in $(seq 120); do
+      docker info >/dev/null 2>&1 && return 0
+      kill -0 "$(cat "$STATE/dockerd.pid")" 2>/dev/null || break
+      sleep 0.5
+    done
+    tail -n 5 "$STATE/dockerd.log" >&2
+    stop_engine
   done
-  tail -n 20 "$STATE/dockerd.log" >&2
-  die "dockerd did not start"
+  die "dockerd did not start with storage driver(s) ${MAPF_E2E_STORAGE_DRIVER:-overlay2 vfs}"
+}
+
+# Images of earlier builds that lost their tag to a newer one: this script's (they carry the
+# base image's label), never anyone else's.
+prune_own_dangling() {
+  docker image prune -f --filter "label=org.mapf-dqn.created-by=compose_e2e" >/dev/null
+}
+
+# A clear stop before the engine fails half-way with "no space left on device".
+check_disk() {
+  local root need_gb free_gb
+  root="$(docker info -f '{{.DockerRootDir}}')"
+  need_gb="$([ "$(docker info -f '{{.Driver}}')" = vfs ] && echo 30 || echo 6)"
+  free_gb="$(df -P -BG "$root" | awk 'NR == 2 {sub("G", "", $4); print $4}')"
+  [ "$free_gb" -ge "$need_gb" ] || die "$root has ${free_gb} GB free; the scenario needs" \
+    "~${need_gb} GB with the $(docker info -f '{{.Driver}}') storage driver" \
+    "(free some: \`docker image prune\`, \`bash $0 clean\`)"
 }
 
 stop_engine() {
@@ -124,18 +149,22 @@ prepare() {
     mode=local
   fi
   echo "$mode" >"$STATE/mode"
+  prune_own_dangling
+  check_disk
   if [ "$mode" = local ]; then
     log "$OFFICIAL_IMAGE cannot be pulled: local base image, torch wheel and router"
     wheel="$(local_build_inputs)"
     export PYTHON_IMAGE="$BASE_IMAGE" TORCH_WHEEL="$wheel" BUILD_CA=ca-bundle.crt
   fi
-  local cold warm size
+  local cold warm size driver
   cold="$(build_image)"
   warm="$(build_image)"
+  prune_own_dangling
   size="$(docker image inspect -f '{{.Size}}' "$IMAGE")"
+  driver="$(docker info -f '{{.Driver}}')"
   # shellcheck disable=SC2046
   echo "{\"mode\": \"$mode\", \"image\": \"$IMAGE\", \"image_bytes\": $size," \
-       "\"build_s\": $cold, \"rebuild_s\": $warm," \
+       "\"build_s\": $cold, \"rebuild_s\": $warm, \"storage_driver\": \"$driver\"," \
        "\"compose_files\": \"$(compose_files)\", \"torch_wheel\": \"$wheel\"}"
 }
 

@@ -153,8 +153,9 @@ def eval_in_image(compose: Compose) -> tuple[dict[str, Any], dict[str, Any]]:
 
 def test_compose_team_scales_and_restores(prepared: dict[str, Any]) -> None:
     port = free_port()
-    # Under the vfs storage driver every container holds a full copy of the 1.5 GB image:
-    # creating or removing six of them can outlast compose's default 60 s HTTP timeout.
+    # Where the engine runs the vfs storage driver (compose_e2e.sh falls back to it when the
+    # kernel has no overlay2) every container holds a full copy of the 1.5 GB image: creating
+    # or removing six of them can outlast compose's default 60 s HTTP timeout.
     env = clean_env(
         COMPOSE_HTTP_TIMEOUT="600", DQN_IMAGE=prepared["image"], ROUTER_PORT=str(port),
         ROUTER_REST_PORT=str(free_port()),
