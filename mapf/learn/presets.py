@@ -30,6 +30,9 @@ class TrainConfig(BaseModel):
     # Training patterns keep goals that touch no outside cell (filled blobs, the inner layer
     # of closed thick outlines, as in the test shapes); False keeps outlines only (`coverable`).
     inner_goals: bool = False
+    # The fraction of training draws that are a closed outline with a pattern inside it
+    # (`enclosed_pattern`: more goals inside than agents start there, as in the test shapes).
+    enclosure_fraction: float = Field(0.0, ge=0, le=1)
     # Each episode's pattern is drawn on a centred square canvas whose side is the grid's side
     # × U(pattern_extent_min, 1) (the test shapes sit in a centred frame; agents outside the
     # canvas start with nothing in view and must search). 1.0 = the whole grid.

@@ -12,7 +12,7 @@ import numpy as np
 
 from mapf.learn.presets import TrainConfig
 from mapf.world.grid import GridWorld, Observation, WorldConfig, n_channels
-from mapf.world.patterns import random_pattern
+from mapf.world.patterns import enclosed_pattern, random_pattern
 
 
 def world_config(cfg: TrainConfig, max_steps: int | None = None) -> WorldConfig:
@@ -47,7 +47,11 @@ def sample_training_episode(cfg: TrainConfig, rng: np.random.Generator) -> Episo
     if cfg.density_max is not None:
         density = rng.uniform(cfg.density_min, cfg.density_max)
         lo = hi = int(np.clip(round(density * size * size), cfg.goals_min, hi))
-    drawn = random_pattern(rng, canvas, canvas, hi, min(lo, hi), inner_goals=cfg.inner_goals)
+    # The draw is made only when the setting is on: runs without it keep their random streams.
+    if cfg.enclosure_fraction > 0 and rng.random() < cfg.enclosure_fraction:
+        drawn = enclosed_pattern(rng, canvas, canvas, hi, min(lo, hi))
+    else:
+        drawn = random_pattern(rng, canvas, canvas, hi, min(lo, hi), inner_goals=cfg.inner_goals)
     goals = centred_in(drawn, size)
     n_goals = int(goals.sum())
     extra = rng.uniform(0.0, cfg.extra_agents_max) if cfg.extra_agents_max > 0 else 0.0

@@ -1,4 +1,4 @@
-"""Domain-randomised training patterns: points, strokes, blobs, glyphs and mixtures of them."""
+"""Domain-randomised training patterns: points, strokes, blobs, glyphs, mixtures, enclosures."""
 
 from __future__ import annotations
 
@@ -224,3 +224,51 @@ def random_pattern(
     """Bool (H, W) training pattern of a random kind; a fresh draw every call."""
     kind = _KINDS[rng.integers(len(_KINDS))]
     return random_pattern_of_kind(rng, kind, height, width, max_goals, min_goals, inner_goals)
+
+
+def enclosed_pattern(
+    rng: np.random.Generator, height: int, width: int, max_goals: int, min_goals: int = 1,
+) -> np.ndarray:
+    """Bool (H, W): a closed outline (ellipse or rectangle, 1–2 cells thick) with a random
+    pattern of any kind inside it, its goals kept whether or not they touch the outside.
+
+    The test shapes (a mandala's outer circle, a house's walls) enclose far more goals than
+    the agents who start inside: the team must cross the outline before it closes, which a
+    draw of `random_pattern` (outlines are drawn empty) never asks of it.
+    """
+    if not 1 <= min_goals <= max_goals:
+        raise ValueError(f"need 1 <= min_goals <= max_goals, got {min_goals}, {max_goals}")
+    max_goals = min(max_goals, height * width)
+    target = int(rng.integers(min(min_goals, max_goals), max_goals + 1))
+    t = _thickness(rng)
+    q = rng.uniform(0.6, 1.0)
+    # The outline takes 30–60 % of the goals; its size follows from that budget.
+    perimeter = max(8.0, target * rng.uniform(0.3, 0.6) / t)
+    a = float(np.clip(perimeter / (np.pi * (1 + q)), 2.0, 0.48 * min(height, width)))
+    centre = (rng.uniform(a * q + 1, height - 2 - a * q) if height > 2 * a * q + 3 else height / 2,
+              rng.uniform(a + 1, width - 2 - a) if width > 2 * a + 3 else width / 2)
+    ring = np.zeros((height, width), dtype=bool)
+    if rng.random() < 0.5:
+        draw_polyline(ring, ellipse_points(centre, (a * q, a), rng.uniform(0, np.pi)), t,
+                      closed=True)
+    else:
+        corners = np.array([[-1, -1], [-1, 1], [1, 1], [1, -1]]) * [a * q, a]
+        draw_polyline(ring, corners + centre, t, closed=True)
+    inside = ndimage.binary_fill_holes(ring) & ~ring
+    rest = target - int(ring.sum())
+    rows, cols = np.flatnonzero(inside.any(axis=1)), np.flatnonzero(inside.any(axis=0))
+    if rest > 0 and rows.size:
+        # Drawn on the interior's bounding box, so the budget lands inside the outline.
+        box = (slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1))
+        room = inside[box]
+        want = min(rest, int(room.sum()))
+        content = np.zeros_like(room)
+        for _ in range(4):  # elements falling outside the outline are lost: draw again
+            have = int(content.sum())
+            if have >= want:
+                break
+            kind = _KINDS[rng.integers(len(_KINDS))]
+            n = min(want - have, room.size)
+            content |= random_pattern_of_kind(rng, kind, *room.shape, n, n, True) & room
+        ring[box] |= _fit_count(rng, content, 1, want) if content.any() else content
+    return _fit_count(rng, ring, min(min_goals, max_goals), max_goals)

@@ -121,3 +121,31 @@ def test_inner_goals_keep_the_middle_of_blobs_and_inner_layers() -> None:
     assert sum(_sealed_goals(m) for m in inner) >= 400
     assert sum(_sealed_goals(m) > 0 for m in inner) >= 30
     assert all(60 <= m.sum() <= 120 for m in inner)
+
+
+def test_enclosures_hold_goals_behind_a_closed_outline() -> None:
+    draws = [patterns.enclosed_pattern(np.random.default_rng(s), 40, 40, 150, 40)
+             for s in range(40)]
+    assert all(40 <= m.sum() <= 150 for m in draws)
+    assert len({m.tobytes() for m in draws}) == 40
+    # Most draws keep goals that no agent outside can reach without crossing other goals,
+    # and on average a third of their goals lie there.
+    enclosed = [_sealed_goals(m) for m in draws]
+    assert sum(e > 0 for e in enclosed) >= 32
+    assert sum(enclosed) >= 0.3 * sum(int(m.sum()) for m in draws)
+    again = patterns.enclosed_pattern(np.random.default_rng(7), 40, 40, 150, 40)
+    assert np.array_equal(again, draws[7])
+
+
+def test_enclosure_fraction_draws_enclosures_for_training() -> None:
+    from mapf.learn.presets import get_preset
+    from mapf.learn.world_setup import sample_training_episode
+
+    plain = get_preset("small")
+    mixed = plain.model_copy(update={"enclosure_fraction": 0.5})
+    def share(cfg: Any) -> float:
+        rng = np.random.default_rng(0)
+        draws = [sample_training_episode(cfg, rng).goals for _ in range(60)]
+        return float(np.mean([_sealed_goals(m) > 0 for m in draws]))
+    assert share(plain) < 0.15
+    assert share(mixed) > 0.35
