@@ -269,6 +269,7 @@ def enclosed_pattern(
                 break
             kind = _KINDS[rng.integers(len(_KINDS))]
             n = min(want - have, room.size)
-            content |= random_pattern_of_kind(rng, kind, *room.shape, n, n, True) & room
+            h, w = room.shape
+            content |= random_pattern_of_kind(rng, kind, h, w, n, n, True) & room
         ring[box] |= _fit_count(rng, content, 1, want) if content.any() else content
     return _fit_count(rng, ring, min(min_goals, max_goals), max_goals)
