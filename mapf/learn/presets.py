@@ -39,11 +39,14 @@ class TrainConfig(BaseModel):
     pattern_extent_min: float = Field(1.0, gt=0, le=1)
     # Scale randomisation (issue 16): with density_max set, an episode's goal count is its
     # area × a density drawn from [density_min, density_max] (clipped to [goals_min,
-    # goals_max]); bodies = goals × (1 + U(0, extra_agents_max)); the episode lasts
+    # goals_max]); bodies = goals × (1 + U(extra_agents_min, extra_agents_max)); the episode lasts
     # max(max_steps, steps_per_side × side) steps.
     density_min: float = Field(0.0, ge=0, le=0.5)
     density_max: float | None = Field(None, gt=0, le=0.5)
     extra_agents_max: float = Field(0.0, ge=0, le=4)
+    # Below 0, some episodes have fewer bodies than goals: every body that finds its stretch
+    # full must search on for an open goal, and is paid for finding one.
+    extra_agents_min: float = Field(0.0, ge=-0.9, le=0)
     steps_per_side: float = Field(0.0, ge=0)
     # Team: slots are the agent networks; bodies are mapped onto them round-robin.
     slots: int = Field(24, ge=1)

@@ -54,7 +54,8 @@ def sample_training_episode(cfg: TrainConfig, rng: np.random.Generator) -> Episo
         drawn = random_pattern(rng, canvas, canvas, hi, min(lo, hi), inner_goals=cfg.inner_goals)
     goals = centred_in(drawn, size)
     n_goals = int(goals.sum())
-    extra = rng.uniform(0.0, cfg.extra_agents_max) if cfg.extra_agents_max > 0 else 0.0
+    low, high = cfg.extra_agents_min, cfg.extra_agents_max
+    extra = rng.uniform(low, high) if high > low else low
     n_agents = min(int(round(n_goals * (1.0 + extra))), size * size)
     steps = max(cfg.max_steps, int(round(cfg.steps_per_side * size)))
     return EpisodeLayout(goals=goals, n_agents=max(n_agents, 1), max_steps=steps)
