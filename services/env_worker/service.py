@@ -14,6 +14,7 @@ from mapf.wire.messages import TargetMsg
 from mapf.wire.pubsub import query
 from mapf.world.grid import GridWorld
 from services.common import Shell
+from services.counters import Latencies
 from services.env_worker.exchange import Exchange, StepObs
 from services.env_worker.settings import EnvSettings
 from services.env_worker.workers import WorkerDirectory, assign_bodies
@@ -44,9 +45,10 @@ class EnvWorker:
             "stale_acts", "waits_for_workers", "steps_without_live_workers", "obs_resent",
             "duplicate_acts",
         )
+        self.step_latency = Latencies("step")  # one env step: obs out, actions in, world step
         shell.add_gauges(lambda: {
             "episode": self.episode, "global_step": self.global_step,
-            "live_workers": len(self.directory.slots),
+            "live_workers": len(self.directory.slots), **self.step_latency.gauges(),
         })
 
     def run(self) -> int:
@@ -98,6 +100,7 @@ class EnvWorker:
         reported = np.ones(n, bool)  # bodies that acted last step (all at step 0)
         total_reward, collisions, missing = 0.0, 0, 0
         while True:
+            t0 = time.monotonic()
             active = ~self.world.committed
             step = StepObs(self.episode, self.world.t, self.global_step, eps, obs,
                            rewards, terminal, reported)
@@ -109,6 +112,7 @@ class EnvWorker:
             result = self.world.step(actions)
             self.global_step += 1
             self.shell.counters.inc("env_steps")
+            self.step_latency.add(time.monotonic() - t0)
             # Covering every goal ends all futures (terminal); only the step limit bootstraps.
             terminal = result.committed | (result.done and not result.truncated)
             obs, rewards, reported = result.obs, result.rewards, active
