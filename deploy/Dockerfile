@@ -45,7 +45,6 @@ WORKDIR /src
 COPY pyproject.toml README.md ./
 COPY mapf/ mapf/
 COPY services/ services/
-COPY bench/ bench/
 RUN set -eu; \
     if [ -n "${BUILD_CA}" ]; then export PIP_CERT="/local/${BUILD_CA}"; fi; \
     pip install . ; \

@@ -60,7 +60,7 @@ def _positive(args: argparse.Namespace, *names: str) -> None:
 
 
 def run_world(args: argparse.Namespace) -> int:
-    from bench.world import run
+    from mapf.bench.world import run
 
     result = run(size=args.size, agents=args.agents, k=args.k, steps=args.steps, seed=args.seed,
                  commit_on=args.commit_on)
@@ -69,7 +69,7 @@ def run_world(args: argparse.Namespace) -> int:
 
 
 def run_replay(args: argparse.Namespace) -> int:
-    from bench.replay import run
+    from mapf.bench.replay import run
 
     _positive(args, "batch", "messages", "sample_n", "samples", "in_flight", "repeats")
     print(json.dumps(run(args.batch, args.messages, args.sample_n, args.samples,
@@ -78,7 +78,7 @@ def run_replay(args: argparse.Namespace) -> int:
 
 
 def run_averaging(args: argparse.Namespace) -> int:
-    from bench.averaging import run
+    from mapf.bench.averaging import run
     from mapf.learn.presets import get_preset
 
     _positive(args, "workers", "slots", "rounds")
@@ -90,7 +90,7 @@ def run_averaging(args: argparse.Namespace) -> int:
 
 
 def run_e2e(args: argparse.Namespace) -> int:
-    from bench.e2e import run
+    from mapf.bench.e2e import run
     from mapf.learn.presets import get_preset
 
     _positive(args, "minutes", "repeats", "agent_workers", "agent_threads", "local_threads")

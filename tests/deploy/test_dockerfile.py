@@ -56,7 +56,7 @@ def test_dockerfile_copies_what_exists() -> None:
         if w == "COPY" and not a.startswith("--from"):
             *sources, _dest = a.split()
             copied += sources
-    assert {"pyproject.toml", "mapf/", "services/", "bench/"} <= set(copied)
+    assert {"pyproject.toml", "mapf/", "services/"} <= set(copied)
     for src in copied:
         assert (ROOT / src).exists(), f"COPY {src}: missing in the build context"
         assert src.rstrip("/") not in ignored, f"COPY {src}: excluded by .dockerignore"

@@ -11,7 +11,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from bench.report import sig
+from mapf.bench.report import sig
 from mapf.rundir import read_metrics
 from mapf.wire.session import free_tcp_endpoint
 

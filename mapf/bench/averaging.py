@@ -10,8 +10,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from bench.report import sig
-from bench.services import ServiceProcess
+from mapf.bench.report import sig
+from mapf.bench.services import ServiceProcess
 from mapf.commands.up_plan import split_slots
 from mapf.learn.ensemble import SlotEnsemble
 from mapf.learn.presets import get_preset

@@ -10,8 +10,8 @@ from typing import Any
 
 import numpy as np
 
-from bench.report import sig
-from bench.services import ServiceProcess
+from mapf.bench.report import sig
+from mapf.bench.services import ServiceProcess
 from mapf.learn.presets import get_preset
 from mapf.learn.replay import PackedBatch, ReplayTable
 from mapf.learn.world_setup import spatial_shape

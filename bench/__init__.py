@@ -1,1 +1,0 @@
-"""Micro-benchmarks (wall-clock timing lives here, never in mapf)."""
