@@ -3,6 +3,6 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/bootstrap.sh
-.venv/bin/ruff check mapf services bench tests
-.venv/bin/mypy mapf services bench tests
+.venv/bin/ruff check mapf services tests scripts
+.venv/bin/mypy mapf services tests scripts
 exec .venv/bin/pytest -q -p no:cacheprovider --durations=10 "$@"
