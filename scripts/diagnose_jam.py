@@ -4,7 +4,8 @@
         [--agents N] [--steps 500] [--seed 0]
 
 Prints one JSON line: completion; uncommitted agents; open goals sealed off (in a region of
-free cells with no uncommitted agent); the uncommitted agents' path distance to the nearest
+free cells with no uncommitted agent) and short of agents (more open goals in a region than
+uncommitted agents there); the uncommitted agents' path distance to the nearest
 open goal (quartiles); how many stand at the border, see an open goal, and what θ⁻ would
 have them do next (STAY, UP, DOWN, LEFT, RIGHT).
 """
@@ -62,6 +63,8 @@ def main() -> None:
         "shape": a.shape, "completion": round(result.completion, 3),
         "uncommitted": int(live.size), "open_goals": int(open_goals.sum()),
         "sealed_off": int(goals_in[agents_in == 0].sum()),
+        # Walled out: open goals beyond what the uncommitted agents of their region can fill.
+        "short_of_agents": int(np.maximum(goals_in - agents_in, 0)[1:].sum()),
         "path_to_open_goal_quartiles": np.percentile(dist, [25, 50, 75]).tolist()
         if live.size else [],
         "at_border": int(border.any(axis=1).sum()), "open_goal_in_view": int(sum(in_view)),
