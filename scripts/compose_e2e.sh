@@ -69,12 +69,13 @@ prune_own_dangling() {
 
 # A clear stop before the engine fails half-way with "no space left on device".
 check_disk() {
-  local root need_gb free_gb
+  local root driver need_gb free_gb
   root="$(docker info -f '{{.DockerRootDir}}')"
-  need_gb="$([ "$(docker info -f '{{.Driver}}')" = vfs ] && echo 30 || echo 6)"
+  driver="$(docker info -f '{{.Driver}}')"
+  need_gb="$([ "$driver" = vfs ] && echo 30 || echo 6)"
   free_gb="$(df -P -BG "$root" | awk 'NR == 2 {sub("G", "", $4); print $4}')"
   [ "$free_gb" -ge "$need_gb" ] || die "$root has ${free_gb} GB free; the scenario needs" \
-    "~${need_gb} GB with the $(docker info -f '{{.Driver}}') storage driver" \
+    "~${need_gb} GB with the $driver storage driver" \
     "(free some: \`docker image prune\`, \`bash $0 clean\`)"
 }
 

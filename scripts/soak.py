@@ -4,10 +4,11 @@
         [--preset small] [-- MORE mapf up ARGUMENTS]
 
 With `small` (the default), ≥ 100 bodies an episode: 46–48 grids at 5–6 % goals. Writes
-RUN/soak.jsonl (a line per sample: minute, RSS in MB per process, the env worker's step
-latency gauges, every loss counter of every service) and RUN/soak.json (RSS at the end of the
-warm-up and at the end, p99 env-step latency, how much each loss counter grew after the
-warm-up), and prints the summary. Not part of `.ci/run` (it takes its --minutes).
+RUN/soak.jsonl (a line per sample: minute, RSS in MB of each process in RUN/logs/pids.json,
+the env worker's step latency gauges, every loss counter of every service) and RUN/soak.json
+(RSS at the end of the warm-up and at the end, p99 env-step latency, how much each loss
+counter grew after the warm-up), and prints the summary. Not part of `.ci/run` (it takes
+its --minutes).
 """
 
 from __future__ import annotations
@@ -36,40 +37,22 @@ LOSS = ("queue_dropped.", "seq_gaps", "seq_stale", "rejected", "missing_actions"
         "stale_weights", "transitions_discarded", "sample_no_reply", "target_fetch_failed")
 
 
-def descendants(pid: int) -> list[int]:
-    """Every process below `pid` (from /proc's parent links)."""
-    parent: dict[int, int] = {}
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                stat = (entry / "stat").read_text()  # "pid (comm) state ppid ..."
-                parent[int(entry.name)] = int(stat.rsplit(")", 1)[1].split()[1])
-            except (OSError, IndexError, ValueError):
-                continue
-    out, frontier = [], [pid]
-    while frontier:
-        kids = [p for p, pp in parent.items() if pp in frontier]
-        out += kids
-        frontier = kids
-    return out
-
-
-def rss_mb(pid: int) -> tuple[str, float] | None:
-    """(the process's name: its service or command, with its pid; its RSS in MB), or None."""
+def rss_mb(pid: int) -> float | None:
+    """The resident set of `pid` in MB, None if it is gone."""
     try:
-        words = [w.decode() for w in Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0") if w]
         status = Path(f"/proc/{pid}/status").read_text()
     except OSError:
         return None
-    service = next((w.split(".", 1)[1] for w in words if w.startswith("services.")), None)
-    name = service or " ".join(words[1:4]) or "?"
-    kb = next((int(line.split()[1]) for line in status.splitlines() if line.startswith("VmRSS")), 0)
-    return f"{name}#{pid}", kb / 1024
+    return next((int(line.split()[1]) / 1024 for line in status.splitlines()
+                 if line.startswith("VmRSS")), None)
 
 
-def take_sample(pid: int, latest: dict[str, MetricsMsg], minute: float) -> dict[str, Any]:
-    """RSS of `pid` and its descendants, the env worker's step latency, every loss counter."""
-    rss = dict(filter(None, map(rss_mb, [pid, *descendants(pid)])))
+def take_sample(run_dir: Path, latest: dict[str, MetricsMsg], minute: float) -> dict[str, Any]:
+    """RSS of every process `mapf up` started (its logs/pids.json), the env worker's step
+    latency, every loss counter."""
+    pids_file = run_dir / "logs" / "pids.json"
+    pids = json.loads(pids_file.read_text()) if pids_file.is_file() else {}
+    rss = {name: mb for name, pid in pids.items() if (mb := rss_mb(int(pid))) is not None}
     env = next((m.counters for k, m in latest.items() if k.startswith("env_worker")), {})
     return {"minute": round(minute, 2), "rss_mb": rss,
             "step_ms": {k: v for k, v in env.items() if k.startswith("step_ms")},
@@ -110,7 +93,7 @@ def main() -> int:
                 for r in metrics.drain():
                     m = decode(MetricsMsg, r.payload)
                     latest[f"{m.service}/{m.id}"] = m
-                sample = take_sample(up.pid, latest, (time.monotonic() - t0) / 60)
+                sample = take_sample(a.out, latest, (time.monotonic() - t0) / 60)
                 samples.append(sample)
                 log.write(json.dumps(sample) + "\n")
                 log.flush()

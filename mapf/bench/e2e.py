@@ -15,7 +15,7 @@ from mapf.bench.report import sig
 from mapf.rundir import read_metrics
 from mapf.wire.session import free_tcp_endpoint
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]  # the repository (mapf/bench/ is two below)
 
 
 def steady_rates(run_dir: Path) -> dict[str, float]:

@@ -261,6 +261,7 @@ def enclosed_pattern(
         # Drawn on the interior's bounding box, so the budget lands inside the outline.
         box = (slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1))
         room = inside[box]
+        h, w = room.shape
         want = min(rest, int(room.sum()))
         content = np.zeros_like(room)
         for _ in range(4):  # elements falling outside the outline are lost: draw again
@@ -269,7 +270,6 @@ def enclosed_pattern(
                 break
             kind = _KINDS[rng.integers(len(_KINDS))]
             n = min(want - have, room.size)
-            h, w = room.shape
             content |= random_pattern_of_kind(rng, kind, h, w, n, n, True) & room
         ring[box] |= _fit_count(rng, content, 1, want) if content.any() else content
     return _fit_count(rng, ring, min(min_goals, max_goals), max_goals)
