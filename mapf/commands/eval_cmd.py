@@ -108,6 +108,7 @@ def run(args: argparse.Namespace) -> int:
         policy, pattern, size=size, k=k, steps=steps, episodes=episodes, seed=args.seed,
         goals_range=default_goals_range(cfg, size), agents=args.agents, gif=args.gif,
         on_episode=on_episode, commit_on=commit_rule(args.commit_on, cfg),
+        far_scales=cfg.far_scales if cfg is not None else (),
     )
     summary["policy"] = args.policy
     plot = args.plot or (args.json.with_suffix(".png") if args.json else _default_plot(

@@ -126,12 +126,14 @@ def evaluate(
     seed: int,
     goals_range: tuple[int, int],
     commit_on: CommitRule = "stay",
+    far_scales: tuple[int, ...] = (),
     agents: int | None = None,
     gif: Path | None = None,
     on_episode: Callable[[int, EpisodeResult], None] | None = None,
 ) -> tuple[dict[str, Any], list[EpisodeResult]]:
     """Run the protocol; the first episode is recorded to a GIF when asked."""
-    world = GridWorld(WorldConfig(k=k, max_steps=steps, commit_on=commit_on), seed=seed)
+    config = WorldConfig(k=k, max_steps=steps, commit_on=commit_on, far_scales=far_scales)
+    world = GridWorld(config, seed=seed)
     results: list[EpisodeResult] = []
     for i, goals in enumerate(pattern.masks(size, episodes, seed, goals_range)):
         if not goals.any():

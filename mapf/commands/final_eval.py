@@ -35,7 +35,7 @@ def final_evaluation(run_dir: Path, target_flat: torch.Tensor, cfg: TrainConfig)
             gif = out / f"{label}.gif" if name == "learned" else None
             s, results = evaluate(policy, pattern, size=size, k=cfg.k, steps=steps,
                                   episodes=episodes, seed=0, goals_range=goals, gif=gif,
-                                  commit_on=cfg.commit_on)
+                                  commit_on=cfg.commit_on, far_scales=cfg.far_scales)
             summary[f"{label}/{name}"] = s
             curves[name] = results
         write_plot(curves, steps, out / f"{label}_completion.png", f"{label} {size}x{size}")

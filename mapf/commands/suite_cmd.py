@@ -69,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
                 policy, PatternSpec(shape=shape), size=args.size, k=cfg.k, steps=args.steps,
                 episodes=args.episodes, seed=args.seed,
                 goals_range=default_goals_range(cfg, args.size), agents=agents.get(shape),
-                gif=gif, commit_on=rule,
+                gif=gif, commit_on=rule, far_scales=cfg.far_scales,
             )
             table.setdefault(shape, {})[name] = summary
             print(f"{shape:8s} {name:8s} completion {summary['completion']:.3f} "

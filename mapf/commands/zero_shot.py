@@ -36,7 +36,7 @@ class ZeroShotProbe:
         return evaluate(
             policy, PatternSpec(shape=self.shape), size=self.size, k=cfg.k, steps=self.steps,
             episodes=self.episodes, seed=0, goals_range=(1, 1), agents=self.agents,
-            commit_on=cfg.commit_on,
+            commit_on=cfg.commit_on, far_scales=cfg.far_scales,
         )
 
     def learned(self, target_flat: torch.Tensor, cfg: TrainConfig) -> dict[str, Any]:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from mapf.world.farview import check_scales
 from mapf.world.grid import CommitRule
 
 
@@ -21,6 +22,9 @@ class TrainConfig(BaseModel):
     goals_max: int = Field(24, ge=1)
     max_steps: int = Field(100, ge=1)
     eval_size: int = Field(24, ge=4)
+    # The far view (`mapf.world.farview`): block sides of the coarse 3×3 views of open goals
+    # and free agents appended to the features. () = the paper's observation.
+    far_scales: tuple[int, ...] = ()
     # DESIGN §3: commit by choosing STAY on an uncovered own goal ("stay", the paper's), or on
     # entering one ("enter", MAgent's arrange). Run directories without it load as "enter".
     commit_on: CommitRule = "stay"
@@ -89,6 +93,7 @@ class TrainConfig(BaseModel):
             raise ValueError(f"goals_min ({self.goals_min}) > goals_max ({self.goals_max})")
         if self.density_max is not None and self.density_min > self.density_max:
             raise ValueError(f"density_min ({self.density_min}) > density_max ({self.density_max})")
+        check_scales(self.far_scales)
         if self.goals_max > self.size_max * self.size_max // 2:
             raise ValueError(f"goals_max ({self.goals_max}) too large for size_max {self.size_max}")
         return self
@@ -113,7 +118,8 @@ PRESETS: dict[str, TrainConfig] = {
     "small": TrainConfig(
         name="small", k=5, size_min=16, size_max=48, goals_min=4, goals_max=200, max_steps=100,
         density_min=0.02, density_max=0.06, extra_agents_max=0.2, steps_per_side=3.0,
-        shallow_commit_penalty=2.0,
+        shallow_commit_penalty=2.0, far_scales=(11, 33), enclosure_fraction=0.3,
+        inner_goals=True, fill_order_penalty=5.0,
         eval_size=24, slots=8, hidden=(128, 128), lr=5e-4, lr_end=5e-5,
         lr_decay_updates=110_000, gamma=0.95, batch_size=32,
         replay_capacity=200_000, min_replay=2_000, target_every=500, eps_start=0.5,

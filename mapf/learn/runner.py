@@ -17,13 +17,18 @@ from mapf.learn.presets import TrainConfig
 from mapf.learn.replay import ReplayTable
 from mapf.learn.schedule import linear_epsilon
 from mapf.learn.team import SlotTeam
-from mapf.learn.world_setup import reset_training_episode, spatial_shape, world_config
-from mapf.world.grid import N_ACTIONS, N_FEATURES, GridWorld
+from mapf.learn.world_setup import (
+    feature_count,
+    reset_training_episode,
+    spatial_shape,
+    world_config,
+)
+from mapf.world.grid import N_ACTIONS, GridWorld
 
 
 def net_spec(cfg: TrainConfig) -> NetSpec:
     """Input size follows the view: both frames' channels plus the feature vector."""
-    return NetSpec(math.prod(spatial_shape(cfg)) + N_FEATURES, N_ACTIONS, tuple(cfg.hidden))
+    return NetSpec(math.prod(spatial_shape(cfg)) + feature_count(cfg), N_ACTIONS, tuple(cfg.hidden))
 
 
 class LocalRunner:
@@ -37,7 +42,7 @@ class LocalRunner:
         self.spec = net_spec(cfg)
         self.team = SlotTeam(cfg, self.spec, cfg.slots, device=device)
         self.replay = ReplayTable(
-            cfg.replay_capacity, spatial_shape(cfg), N_FEATURES, seed=cfg.seed
+            cfg.replay_capacity, spatial_shape(cfg), feature_count(cfg), seed=cfg.seed
         )
         self.episode = 0
         self.env_steps = 0

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mapf.learn.presets import TrainConfig
-from mapf.world.grid import GridWorld, Observation, WorldConfig, n_channels
+from mapf.world.grid import GridWorld, Observation, WorldConfig, n_channels, n_features
 from mapf.world.patterns import enclosed_pattern, random_pattern
 
 
@@ -20,8 +20,13 @@ def world_config(cfg: TrainConfig, max_steps: int | None = None) -> WorldConfig:
     return WorldConfig(
         k=cfg.k, n_teams=1, max_steps=max_steps or cfg.max_steps, commit_on=cfg.commit_on,
         shallow_commit_penalty=cfg.shallow_commit_penalty,
-        fill_order_penalty=cfg.fill_order_penalty,
+        fill_order_penalty=cfg.fill_order_penalty, far_scales=cfg.far_scales,
     )
+
+
+def feature_count(cfg: TrainConfig) -> int:
+    """Length of one observation's feature vector (the far view's densities included)."""
+    return n_features(world_config(cfg))
 
 
 def spatial_shape(cfg: TrainConfig) -> tuple[int, int, int, int]:

@@ -18,6 +18,7 @@ from mapf.world.grid import (
     StepResult,
     WorldConfig,
     n_channels,
+    n_features,
 )
 
 __all__ = [
@@ -35,6 +36,7 @@ __all__ = [
     "StepResult",
     "WorldConfig",
     "n_channels",
+    "n_features",
 ]
 
 

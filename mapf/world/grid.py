@@ -8,6 +8,7 @@ from typing import Literal, get_args
 
 import numpy as np
 
+from mapf.world.farview import check_scales, far_features, far_view
 from mapf.world.moves import parse_layout, place_agents, resolve_moves
 from mapf.world.observe import ObsBuilder
 from mapf.world.seal import FillOrder, commit_depth
@@ -15,7 +16,8 @@ from mapf.world.seal import FillOrder, commit_depth
 N_ACTIONS = 5
 STAY, UP, DOWN, LEFT, RIGHT = 0, 1, 2, 3, 4
 ACTION_DELTAS = np.array([[0, 0], [-1, 0], [1, 0], [0, -1], [0, 1]], dtype=np.int64)
-# one-hot last action (5), last reward (1), row/(H-1), col/(W-1), goals-in-view/(V*V)
+# one-hot last action (5), last reward (1), row/(H-1), col/(W-1), goals-in-view/(V*V); the
+# far view (`WorldConfig.far_scales`, off by default) appends its block densities after these.
 N_FEATURES = 9
 ACTION_DELTAS.flags.writeable = False
 # How an agent commits (DESIGN §3): "stay" = by choosing STAY on an uncovered own goal (the
@@ -23,6 +25,11 @@ ACTION_DELTAS.flags.writeable = False
 # step on (MAgent "arrange"), which seals the inside of closed outlines.
 CommitRule = Literal["stay", "enter"]
 COMMIT_RULES: tuple[str, ...] = get_args(CommitRule)
+
+
+def n_features(config: WorldConfig) -> int:
+    """Length of the feature vector: the base features, then the far view's densities."""
+    return N_FEATURES + far_features(len(config.far_scales))
 
 
 def n_channels(n_teams: int) -> int:
@@ -47,8 +54,11 @@ class WorldConfig:
     # Under "stay": taken off the commit reward when the goal was not yet due in the oracle's
     # fill order (`seal.FillOrder`: it is the only way in to deeper open goals). 0 = paper.
     fill_order_penalty: float = 0.0
+    # Block sides of the far view (`farview`): () = the paper's observation, the window only.
+    far_scales: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
+        check_scales(self.far_scales)
         if self.k < 0 or self.n_teams < 1 or self.max_steps < 1:
             raise ValueError(f"need k >= 0, n_teams >= 1, max_steps >= 1: {self}")
         if self.shallow_commit_penalty < 0 or self.fill_order_penalty < 0:
@@ -62,7 +72,7 @@ class Observation:
     """Every agent's view: spatial frames t-1 and t, and the feature vector."""
 
     spatial: np.ndarray  # bool (n, 2, C, V, V); [:, 0] = frame t-1, [:, 1] = frame t
-    features: np.ndarray  # float32 (n, N_FEATURES)
+    features: np.ndarray  # float32 (n, n_features(config))
 
 
 @dataclass
@@ -116,7 +126,7 @@ class GridWorld:
     @property
     def obs_dim(self) -> int:
         """Length of the flat network input: both frames' bits, then the features."""
-        return 2 * self._n_channels * self._side * self._side + N_FEATURES
+        return 2 * self._n_channels * self._side * self._side + n_features(self.config)
 
     # ----------------------------------------------------------------------------- episode
     def reset(
@@ -268,13 +278,31 @@ class GridWorld:
         spatial = np.empty((n, 2, c, v, v), dtype=bool)
         spatial[:, 0] = self._prev
         spatial[:, 1] = self._cur
-        feats = np.zeros((n, N_FEATURES), dtype=np.float32)
+        feats = np.zeros((n, n_features(self.config)), dtype=np.float32)
         feats[self._rows, self._last_action] = 1.0
         feats[:, 5] = self._last_reward
         feats[:, 6] = self._pos[:, 0] / max(self.height - 1, 1)
         feats[:, 7] = self._pos[:, 1] / max(self.width - 1, 1)
         feats[:, 8] = self._obs.goals_in_view(self._cells, self._teams) / float(v * v)
+        if self.config.far_scales:
+            feats[:, N_FEATURES:] = self._far_view()
         return Observation(spatial=spatial, features=feats)
+
+    def _far_view(self) -> np.ndarray:
+        """Each agent's far view of its own team: open goals and uncommitted agents."""
+        out = np.empty((self.n_agents, far_features(len(self.config.far_scales))), np.float32)
+        covered = self.covered
+        for team in range(self.config.n_teams):  # a loop over teams, vectorised over agents
+            members = self._teams == team
+            if not members.any():
+                continue
+            free = np.zeros((self.height, self.width), dtype=bool)
+            movers = members & ~self._committed
+            free[self._pos[movers, 0], self._pos[movers, 1]] = 1  # agents never share a cell
+            goals = (self._goal_team == team) & ~covered
+            out[members] = far_view(self.config.far_scales, goals, free,
+                                    self._pos[members, 0], self._pos[members, 1])
+        return out
 
     # ----------------------------------------------------------------------------- read-only state
     @property

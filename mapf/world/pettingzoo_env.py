@@ -9,7 +9,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from mapf.world.grid import N_ACTIONS, N_FEATURES, STAY, GridWorld, Observation, WorldConfig
+from mapf.world.grid import N_ACTIONS, STAY, GridWorld, Observation, WorldConfig, n_features
 from mapf.world.render import render_frame
 
 PatternFn = Callable[[np.random.Generator], np.ndarray]
@@ -64,7 +64,7 @@ class MapfParallelEnv(ParallelEnv[str, np.ndarray, int]):
         dim = self.world.obs_dim
         low = np.zeros(dim, dtype=np.float32)
         high = np.ones(dim, dtype=np.float32)
-        reward_at = dim - N_FEATURES + N_ACTIONS  # the last-reward feature
+        reward_at = dim - n_features(config) + N_ACTIONS  # the last-reward feature
         low[reward_at] = min(0.0, -config.step_penalty, config.commit_reward)
         high[reward_at] = max(0.0, -config.step_penalty, config.commit_reward)
         self._obs_space = spaces.Box(low=low, high=high, dtype=np.float32)

@@ -7,10 +7,9 @@ import time
 import zenoh
 
 from mapf.learn.replay import ReplayTable
-from mapf.learn.world_setup import spatial_shape
+from mapf.learn.world_setup import feature_count, spatial_shape
 from mapf.wire.codec import encode
 from mapf.wire.messages import PackedArrays, ReplayInfo, SampleReply, TransitionsMsg
-from mapf.world.grid import N_FEATURES
 from services.common import Shell
 from services.replay import checkpoint
 from services.replay.settings import ReplaySettings
@@ -47,14 +46,14 @@ class ReplayService:
         if self.s.checkpoint_dir is not None:
             got = checkpoint.restore(self.s.checkpoint_dir, self.s.limiter())
             if got is not None:
-                if got.table.spatial_shape != shape or got.table.n_features != N_FEATURES:
+                if got.table.spatial_shape != shape or got.table.n_features != feature_count(self.cfg):
                     raise SystemExit(f"{got.path}: observation shape differs from the preset's")
                 self.shell.seqs.restore(got.seq_state)
                 self.shell.log.info("restored %d transitions from %s", got.table.size, got.path)
                 self.shell.counters.set("restored", got.table.size)
                 return got.table
         capacity = self.s.capacity or self.cfg.replay_capacity
-        return ReplayTable(capacity, shape, N_FEATURES, seed=self.cfg.seed,
+        return ReplayTable(capacity, shape, feature_count(self.cfg), seed=self.cfg.seed,
                            limiter=self.s.limiter())
 
     def run(self) -> int:
