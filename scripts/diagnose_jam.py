@@ -42,8 +42,8 @@ def main() -> None:
     flat = torch.load(a.target or a.run_dir / "target.pt")["flat"]
     policy = LearnedPolicy(flat, net_spec(cfg))
     goals = shape_mask(a.shape, a.size, a.size)
-    world = GridWorld(WorldConfig(k=cfg.k, max_steps=a.steps, commit_on=cfg.commit_on),
-                      seed=a.seed)
+    world = GridWorld(WorldConfig(k=cfg.k, max_steps=a.steps, commit_on=cfg.commit_on,
+                                  far_scales=cfg.far_scales), seed=a.seed)
     result = run_episode(world, goals, policy, a.steps, n_agents=a.agents)
 
     pos, done = world.positions, world.committed

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import statistics
 from pathlib import Path
 
 import numpy as np
@@ -54,7 +55,7 @@ def main() -> None:
         update={"size_min": args.side_min, "size_max": args.side_max})
     flat, spec, _ = load_target(args.run_dir, args.target or default_network(args.run_dir))
     rng = np.random.default_rng(args.seed)
-    rows = []
+    scores: dict[str, list[float]] = {}  # completion per policy, for the means
     for i in range(args.episodes):
         layout = sample_training_episode(cfg, rng)
         row: dict[str, object] = {"side": layout.goals.shape[0], "goals": int(layout.goals.sum()),
@@ -66,12 +67,11 @@ def main() -> None:
                 flat, spec)
             result = run_episode(world, layout.goals, policy, steps, n_agents=layout.n_agents)
             row[name] = round(result.completion, 3)
+            scores.setdefault(name, []).append(result.completion)
             if name == "learned":
                 row.update(end_state(world, policy.act(world, world.observe()), cfg.k))
-        rows.append(row)
         print(json.dumps(row), flush=True)
-    means = {key: round(float(np.mean([r[key] for r in rows])), 3)
-             for key in ("learned", "oracle", "learned_2x_steps")}
+    means = {key: round(statistics.fmean(values), 3) for key, values in scores.items()}
     print(json.dumps({"means": means}))
 
 

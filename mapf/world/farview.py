@@ -22,17 +22,17 @@ def far_features(n_scales: int) -> int:
 
 
 def check_scales(scales: tuple[int, ...]) -> None:
-    """Raise ValueError unless every scale is an odd block side ≥ 1 (the agent's cell is a centre)."""
+    """Raise ValueError unless every scale is an odd block side ≥ 1 (blocks centre on a cell)."""
     for s in scales:
         if s < 1 or s % 2 == 0:
             raise ValueError(f"far-view scales must be odd block sides >= 1, got {scales}")
 
 
-def _integral(layers: np.ndarray) -> np.ndarray:
-    """int32 (L, H+1, W+1) summed-area tables with a zero first row and column."""
-    n_layers, h, w = layers.shape
-    out = np.zeros((n_layers, h + 1, w + 1), dtype=np.int32)
-    np.cumsum(np.cumsum(layers, axis=1, dtype=np.int32), axis=2, out=out[:, 1:, 1:])
+def summed_area(mask: np.ndarray) -> np.ndarray:
+    """int32 (H+1, W+1) summed-area table of a 0/1 map, with a zero first row and column."""
+    h, w = mask.shape
+    out = np.zeros((h + 1, w + 1), dtype=np.int32)
+    np.cumsum(np.cumsum(mask, axis=0, dtype=np.int32), axis=1, out=out[1:, 1:])
     return out
 
 
@@ -44,38 +44,40 @@ def _block_bounds(centre: np.ndarray, s: int, limit: int) -> tuple[np.ndarray, n
     return lo, hi
 
 
-def block_sums(tables: np.ndarray, rows: np.ndarray, cols: np.ndarray, s: int) -> np.ndarray:
-    """int (L, n, 3, 3): sums of each summed-area table over each agent's 3×3 blocks of side s."""
-    n_layers, h1, w1 = tables.shape
+def _corners(shape: tuple[int, int], rows: np.ndarray, cols: np.ndarray, s: int) -> np.ndarray:
+    """int64 (4, n, 3, 3): flat indices into a summed-area table of the corners of each
+    agent's 3×3 blocks of side s, in the order (+, −, −, +) of the block-sum formula."""
+    h1, w1 = shape
     r0, r1 = _block_bounds(rows, s, h1 - 1)
     c0, c1 = _block_bounds(cols, s, w1 - 1)
-    # Flat gathers (2-D fancy indexing is slower), the indices shared by every layer.
-    layer = (np.arange(n_layers) * (h1 * w1))[:, None, None, None]
-    flat = tables.reshape(-1)
+    r0, r1 = (r0 * w1)[:, :, None], (r1 * w1)[:, :, None]
+    c0, c1 = c0[:, None, :], c1[:, None, :]
+    return np.stack([r1 + c1, r0 + c1, r1 + c0, r0 + c0])
 
-    def at(r: np.ndarray, c: np.ndarray) -> np.ndarray:
-        return flat.take(layer + ((r * w1)[:, :, None] + c[:, None, :])[None])
 
-    return at(r1, c1) - at(r0, c1) - at(r1, c0) + at(r0, c0)
+def block_sums(table: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    """int (n, 3, 3): sums of a summed-area `table` over the blocks `corners` (`_corners`)."""
+    v = table.reshape(-1).take(corners)  # flat gathers: 2-D fancy indexing is slower
+    return v[0] - v[1] - v[2] + v[3]
 
 
 def far_view(
     scales: tuple[int, ...],
-    open_goals: np.ndarray,
-    free_agents: np.ndarray,
+    goal_table: np.ndarray,
+    agent_table: np.ndarray,
     rows: np.ndarray,
     cols: np.ndarray,
 ) -> np.ndarray:
     """float32 (n, far_features(len(scales))): per scale, 9 goal then 9 agent densities (√).
 
-    `open_goals`, `free_agents`: (H, W) 0/1 maps of the viewer's team; `rows`, `cols`: (n,)."""
+    `goal_table`, `agent_table`: `summed_area` of the viewer team's open goals and
+    uncommitted agents; `rows`, `cols`: (n,) the viewers' cells."""
     n = rows.size
     out = np.empty((n, far_features(len(scales))), dtype=np.float32)
-    if not scales:
-        return out
-    tables = _integral(np.stack([open_goals, free_agents]))
     for i, s in enumerate(scales):  # a loop over scales (one or two), vectorised over agents
-        sums = block_sums(tables, rows, cols, s).reshape(2, n, 9)
-        out[:, i * PER_SCALE:(i + 1) * PER_SCALE] = np.sqrt(
-            sums.transpose(1, 0, 2).reshape(n, PER_SCALE) / float(s * s))
+        corners = _corners(goal_table.shape, rows, cols, s)
+        base, area = i * PER_SCALE, float(s * s)
+        out[:, base:base + 9] = np.sqrt(block_sums(goal_table, corners).reshape(n, 9) / area)
+        out[:, base + 9:base + PER_SCALE] = np.sqrt(
+            block_sums(agent_table, corners).reshape(n, 9) / area)
     return out

@@ -8,7 +8,7 @@ from typing import Literal, get_args
 
 import numpy as np
 
-from mapf.world.farview import check_scales, far_features, far_view
+from mapf.world.farview import check_scales, far_features, far_view, summed_area
 from mapf.world.moves import parse_layout, place_agents, resolve_moves
 from mapf.world.observe import ObsBuilder
 from mapf.world.seal import FillOrder, commit_depth
@@ -122,6 +122,8 @@ class GridWorld:
         self._n_goals = 0
         self._n_covered = 0
         self._fill_order: FillOrder | None = None
+        self._far_goals: list[np.ndarray] = []  # per team: summed-area table of open goals
+        self._far_goals_at = -1  # the covered count those tables were built at
 
     @property
     def obs_dim(self) -> int:
@@ -184,6 +186,7 @@ class GridWorld:
         if self.config.fill_order_penalty and self._stay_commits:
             self._fill_order = FillOrder(commit_depth(goal_team >= 0, blocked))
         self._obs.place_agents(self._cells, self._teams)
+        self._far_goals_at = -1  # the far view's goal tables are stale
         self._committed = np.zeros(n, dtype=bool)
         self._last_action = np.full(n, STAY, dtype=np.int64)
         self._last_reward = np.zeros(n, dtype=np.float32)
@@ -291,17 +294,21 @@ class GridWorld:
     def _far_view(self) -> np.ndarray:
         """Each agent's far view of its own team: open goals and uncommitted agents."""
         out = np.empty((self.n_agents, far_features(len(self.config.far_scales))), np.float32)
-        covered = self.covered
+        if self._far_goals_at != self._n_covered:  # goal tables change only on a commit
+            covered = self.covered
+            self._far_goals = [summed_area((self._goal_team == team) & ~covered)
+                               for team in range(self.config.n_teams)]
+            self._far_goals_at = self._n_covered
         for team in range(self.config.n_teams):  # a loop over teams, vectorised over agents
             members = self._teams == team
             if not members.any():
                 continue
             free = np.zeros((self.height, self.width), dtype=bool)
             movers = members & ~self._committed
-            free[self._pos[movers, 0], self._pos[movers, 1]] = 1  # agents never share a cell
-            goals = (self._goal_team == team) & ~covered
-            out[members] = far_view(self.config.far_scales, goals, free,
-                                    self._pos[members, 0], self._pos[members, 1])
+            free[self._pos[movers, 0], self._pos[movers, 1]] = True  # agents never share a cell
+            rows, cols = self._pos[members, 0], self._pos[members, 1]
+            out[members] = far_view(self.config.far_scales, self._far_goals[team],
+                                    summed_area(free), rows, cols)
         return out
 
     # ----------------------------------------------------------------------------- read-only state

@@ -46,7 +46,8 @@ class ReplayService:
         if self.s.checkpoint_dir is not None:
             got = checkpoint.restore(self.s.checkpoint_dir, self.s.limiter())
             if got is not None:
-                if got.table.spatial_shape != shape or got.table.n_features != feature_count(self.cfg):
+                features = feature_count(self.cfg)
+                if got.table.spatial_shape != shape or got.table.n_features != features:
                     raise SystemExit(f"{got.path}: observation shape differs from the preset's")
                 self.shell.seqs.restore(got.seq_state)
                 self.shell.log.info("restored %d transitions from %s", got.table.size, got.path)

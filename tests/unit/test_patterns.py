@@ -141,7 +141,8 @@ def test_enclosure_fraction_draws_enclosures_for_training() -> None:
     from mapf.learn.presets import get_preset
     from mapf.learn.world_setup import sample_training_episode
 
-    plain = get_preset("small")
+    plain = get_preset("small").model_copy(update={"enclosure_fraction": 0.0,
+                                                   "inner_goals": False})
     mixed = plain.model_copy(update={"enclosure_fraction": 0.5})
     def share(cfg: Any) -> float:
         rng = np.random.default_rng(0)

@@ -7,7 +7,7 @@ import pytest
 
 from mapf.learn.presets import TrainConfig
 from mapf.learn.world_setup import feature_count
-from mapf.world.farview import PER_SCALE, far_view
+from mapf.world.farview import PER_SCALE, far_view, summed_area
 from mapf.world.grid import N_FEATURES, GridWorld, WorldConfig, n_features
 
 
@@ -34,7 +34,7 @@ def test_block_densities_match_a_brute_force_count() -> None:
     rows = np.array([0, 11, 22, 5, 17])
     cols = np.array([0, 15, 30, 29, 2])
     scales = (3, 7)
-    got = far_view(scales, goals, agents, rows, cols)
+    got = far_view(scales, summed_area(goals), summed_area(agents), rows, cols)
     assert got.shape == (5, 2 * PER_SCALE) and got.dtype == np.float32
     for a in range(5):
         for i, s in enumerate(scales):
