@@ -14,7 +14,7 @@ from mapf.bench.report import sig
 from mapf.bench.services import ServiceProcess
 from mapf.learn.presets import get_preset
 from mapf.learn.replay import PackedBatch, ReplayTable
-from mapf.learn.world_setup import spatial_shape
+from mapf.learn.world_setup import feature_count, spatial_shape
 from mapf.wire.codec import decode
 from mapf.wire.inflight import InFlightQuery
 from mapf.wire.keys import Keys
@@ -23,20 +23,21 @@ from mapf.wire.pubsub import Publishers, query
 from mapf.wire.seq import Stamper
 from mapf.wire.session import Router, open_session
 from mapf.wire.settings import ZenohSettings
-from mapf.world.grid import N_FEATURES
 
 
-def random_batch(rng: np.random.Generator, n: int, shape: tuple[int, ...]) -> PackedBatch:
+def random_batch(
+    rng: np.random.Generator, n: int, shape: tuple[int, ...], n_features: int
+) -> PackedBatch:
     """n transitions of random content in the wire form (bit-packed s and s′)."""
     from mapf.learn.replay import TransitionBatch
 
     return TransitionBatch(
         spatial=rng.random((n, *shape)) < 0.2,
-        features=rng.random((n, N_FEATURES), dtype=np.float32),
+        features=rng.random((n, n_features), dtype=np.float32),
         actions=rng.integers(0, 5, n),
         rewards=rng.random(n, dtype=np.float32),
         next_spatial=rng.random((n, *shape)) < 0.2,
-        next_features=rng.random((n, N_FEATURES), dtype=np.float32),
+        next_features=rng.random((n, n_features), dtype=np.float32),
         dones=rng.random(n) < 0.05,
     ).pack()
 
@@ -44,7 +45,7 @@ def random_batch(rng: np.random.Generator, n: int, shape: tuple[int, ...]) -> Pa
 def in_process(batch: PackedBatch, shape: tuple[int, ...], messages: int, n_sample: int,
                samples: int, capacity: int) -> dict[str, float]:
     """The baseline: the same table, inserts and samples called directly (no wire, no codec)."""
-    table = ReplayTable(capacity, shape, N_FEATURES)
+    table = ReplayTable(capacity, shape, batch.features.shape[1])
     for _ in range(messages):  # warm-up: the ring's pages are touched once, as in steady state
         table.insert_packed(batch)
     t0 = time.perf_counter()
@@ -141,7 +142,7 @@ def run(batch: int, messages: int, n_sample: int, samples: int, in_flight: int,
     """Median rates of `repeats` rounds of each, and their ratios (zenoh / in-process)."""
     cfg = get_preset("small")
     shape = spatial_shape(cfg)
-    packed = random_batch(np.random.default_rng(seed), batch, shape)
+    packed = random_batch(np.random.default_rng(seed), batch, shape, feature_count(cfg))
     capacity = max(messages * batch, n_sample)
     base, wire = [], []
     for r in range(repeats):
