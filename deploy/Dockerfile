@@ -57,13 +57,14 @@ ENV VIRTUAL_ENV=/opt/venv \
     PYTHONUNBUFFERED=1 \
     PYTHONDONTWRITEBYTECODE=1 \
     MPLBACKEND=Agg
-# /data/checkpoints and /data/runs are where compose mounts the replay's and the recorder's
-# named volumes (MAPF_CHECKPOINT_DIR, MAPF_RUN_DIR): an empty named volume takes the
+# /data/checkpoints, /data/runs and /data/state are where compose mounts the replay's, the
+# recorder's and the averager's named volumes (MAPF_CHECKPOINT_DIR, MAPF_RUN_DIR,
+# MAPF_STATE_DIR): an empty named volume takes the
 # directory's owner, so the non-root user can write to it. Before the virtualenv: a source
 # change then rebuilds only the last layer.
 RUN groupadd --system --gid 10001 mapf \
  && useradd --system --uid 10001 --gid mapf --create-home --home-dir /home/mapf mapf \
- && mkdir -p /data/checkpoints /data/runs \
+ && mkdir -p /data/checkpoints /data/runs /data/state \
  && chown -R mapf:mapf /data
 COPY --from=build /opt/venv /opt/venv
 USER mapf

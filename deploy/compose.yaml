@@ -104,6 +104,12 @@ services:
       MAPF_ROUND_DEADLINE_S: ${MAPF_ROUND_DEADLINE_S:-5}
       MAPF_WEIGHTS_QUEUE: ${MAPF_WEIGHTS_QUEUE:-64}
       MAPF_TORCH_THREADS: ${MAPF_TORCH_THREADS:-1}
+      # θ⁻ kept in the `state` volume: a restarted averager serves its version and goes on,
+      # and joiners start from it (the env and agent workers name themselves per replica,
+      # so only the averager, one per team, keeps state here).
+      MAPF_STATE_DIR: /data/state
+    volumes:
+      - state:/data/state
 
   env_worker:
     # No MAPF_SERVICE_ID / MAPF_ENV_ID default: each replica is <hostname>-<pid>, so
@@ -159,3 +165,4 @@ services:
 volumes:
   checkpoints:
   runs:
+  state:

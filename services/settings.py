@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import os
-from typing import Any
+from pathlib import Path
+from typing import Annotated, Any
 
-from pydantic import Field, ValidationError, ValidationInfo, field_validator
+from pydantic import AfterValidator, Field, ValidationError, ValidationInfo, field_validator
 
 from mapf.learn.presets import TrainConfig, get_preset
 from mapf.wire.settings import ServiceSettings
@@ -34,6 +35,17 @@ def parse_cpus(text: str) -> set[int]:
         missing = sorted(cpus - have) or text
         raise ValueError(f"CPUs {missing} not available here (have {sorted(have)})")
     return cpus
+
+
+def _state_dir(v: Path | None) -> Path | None:
+    if v is not None and v.exists() and not v.is_dir():
+        raise ValueError(f"{v} exists and is not a directory")
+    return v
+
+
+# MAPF_STATE_DIR of the env worker, agent worker and averager: where each keeps the state a
+# restart continues from (mapf/service_state.py names the files). None: nothing kept.
+StateDir = Annotated[Path | None, AfterValidator(_state_dir)]
 
 
 class PresetSettings(ServiceSettings):

@@ -50,6 +50,7 @@ class Monitor:
         self.alive = LivelinessWatcher(session, keys.all_alive())
         self.latest: dict[tuple[str, str], dict[str, int | float]] = {}
         self.episodes = 0
+        self.env_steps0 = self.updates0 = 0  # where a resumed run stood: rates count from here
         self.target_version = -1
         self.target_flat: torch.Tensor | None = None
         self.stop_asked: str | None = None  # reason of a ctl/stop seen on the run
@@ -71,6 +72,11 @@ class Monitor:
         """
         if self.start is None:
             self.start = time.monotonic()
+
+    def resume_from(self, episodes: int, env_steps: int, updates: int) -> None:
+        """Go on numbering episodes after `episodes`; rates count what this run adds to the
+        services' run totals (a restored env or agent worker counts on from its state)."""
+        self.episodes, self.env_steps0, self.updates0 = episodes, env_steps, updates
 
     # ---- polling ---------------------------------------------------------------------------
     def poll(self) -> list[dict[str, Any]]:
@@ -122,8 +128,8 @@ class Monitor:
             "q_mean": self._mean(AGENT_WORKER, "q_mean"),
             "replay_size": int(self.total(REPLAY, "size")),
             "target_version": max(self.target_version, 0),
-            "env_steps_per_s": env_steps / elapsed,
-            "updates_per_s": updates / elapsed,
+            "env_steps_per_s": max(env_steps - self.env_steps0, 0) / elapsed,
+            "updates_per_s": max(updates - self.updates0, 0) / elapsed,
             "wall_s": elapsed,
         }
         self.run_dir.log(rec, env_steps)

@@ -12,7 +12,7 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
-from mapf.commands import zero_shot
+from mapf.commands import up_resume, zero_shot
 from mapf.commands.argtypes import non_negative_int, positive_float, positive_int
 from mapf.commands.final_eval import final_evaluation
 from mapf.commands.launcher import STOP_WAIT_S, Child, Launcher
@@ -37,7 +37,10 @@ class PortTaken(ValueError):
 
 def add_parser(sub: Any) -> None:
     p = sub.add_parser("up", help="distributed training on this machine: router + services")
-    p.add_argument("--preset", default="small", help="tiny | small | paper (default small)")
+    p.add_argument("--preset", default=None, help="tiny | small | paper (default small)")
+    p.add_argument("--resume", type=Path, default=None, metavar="RUN_DIR",
+                   help="continue the `mapf up` run in RUN_DIR where it stopped (its settings; "
+                        "--episodes is the run's total, --minutes a further budget)")
     p.add_argument("--agent-workers", type=positive_int, default=2, help="agent worker processes")
     p.add_argument("--agent-threads", type=positive_int, default=1,
                    help="torch threads per agent worker (default 1: processes share the cores)")
@@ -126,9 +129,11 @@ def up(
         stack.callback(session.close)
         monitor = Monitor(session, plan.keys, TEAM, run_dir, plan.cfg)
         stack.callback(monitor.close)
+        if plan.resume:
+            resume_monitor(plan, monitor)
         launcher = Launcher(run_dir.path / "logs")
         stack.callback(shut_down, launcher, monitor)  # runs first, also on a crash
-        average = RunAverage(plan.cfg, run_dir.path, net_spec(plan.cfg), resume=False)
+        average = RunAverage(plan.cfg, run_dir.path, net_spec(plan.cfg), resume=plan.resume)
         failure = supervise(plan, launcher, monitor, stopper, minutes, zero_shot_every, average)
     if failure is not None:
         print(f"mapf up: {failure}", file=sys.stderr)
@@ -147,6 +152,14 @@ def up(
         print("mapf up: final evaluation interrupted", file=sys.stderr)
         return 130
     return 0
+
+
+def resume_monitor(plan: Plan, monitor: Monitor) -> None:
+    """The Monitor numbers episodes and counts rates on from where the run stopped."""
+    at = up_resume.where_it_stopped(plan.out)
+    monitor.resume_from(at.episodes, at.env_steps, at.updates)
+    print(f"mapf up: resumed {plan.out} at episode {at.episodes}, env step {at.env_steps}, "
+          f"θ⁻ v{max(at.target_version, 0)}", flush=True)
 
 
 def supervise(
@@ -187,10 +200,12 @@ def wait_until_up(launcher: Launcher, monitor: Monitor, stopper: Stopper) -> str
     deadline = time.monotonic() + START_TIMEOUT_S
     t0 = time.monotonic()
     while stopper.reason is None:
-        dead = launcher.exited()
+        # An env worker that exits 0 at once is done: a resumed run already at its episodes.
+        done = {c.name for c in launcher.exited() if env_done(c)}
+        dead = [c for c in launcher.exited() if c.name not in done]
         if dead:
             return describe_exit(dead[0])
-        missing = want - monitor.alive_ids()
+        missing = want - done - monitor.alive_ids()
         if not missing:
             print(f"mapf up: all services up in {time.monotonic() - t0:.1f}s", flush=True)
             return None
@@ -211,7 +226,7 @@ def train(
     start = time.monotonic()
     deadline = start + minutes * 60 if minutes else None
     probe, clock = ZeroShotProbe(), ProbeClock(zero_shot_every, start)
-    progress = Progress(total=plan.cfg.episodes)
+    progress = Progress(total=plan.cfg.episodes, start=monitor.episodes)
     envs = [c for c in launcher.children if c.spec.service == ENV_WORKER]
     reason: str | None = None
     try:
@@ -221,7 +236,7 @@ def train(
             monitor.offer_target(average, run_fraction(time.monotonic() - start, minutes,
                                                        monitor.episodes, plan.cfg.episodes))
             for c in launcher.exited():
-                if not (c in envs and c.popen.returncode == 0):  # an env done with its episodes
+                if not env_done(c):
                     return describe_exit(c)
             reason = stop_reason(plan, monitor, stopper, deadline, envs)
             if reason is None and clock.due(time.monotonic()):
@@ -232,6 +247,11 @@ def train(
         progress.close()
     print(f"mapf up: stopping ({reason})", flush=True)
     return None
+
+
+def env_done(child: Child) -> bool:
+    """An env worker that exited 0: done with its episodes, not a failure."""
+    return child.spec.service == ENV_WORKER and child.popen.returncode == 0
 
 
 def log_probe(monitor: Monitor, probe: ZeroShotProbe, start: float) -> None:

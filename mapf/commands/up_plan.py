@@ -11,6 +11,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from mapf.commands import up_resume
 from mapf.commands.launcher import ServiceSpec
 from mapf.commands.train_cmd import apply_overrides, check_device
 from mapf.learn.presets import TrainConfig, get_preset
@@ -33,6 +34,7 @@ class Plan:
     connect: str
     device: str
     services: list[ServiceSpec]
+    resume: bool = False  # continuing the run in `out` (`--resume`)
 
 
 def connect_endpoint(listen: str) -> str:
@@ -97,10 +99,8 @@ def make_plan(args: argparse.Namespace) -> Plan:
         raise ValueError(f"--env-workers must be at least 1, got {args.env_workers}")
     if args.minutes is not None and args.minutes <= 0:
         raise ValueError(f"--minutes must be positive, got {args.minutes}")
-    base = get_preset(args.preset)
-    cfg = apply_overrides(base, args.set, seed=args.seed, episodes=args.episodes)
-    out = args.out or Path("runs") / f"{cfg.name}-up-{time.strftime('%Y%m%d-%H%M%S')}"
-    keys = Keys(args.run or sanitize_id(Path(out).resolve().name))
+    base, cfg, out, saved = run_config(args)
+    keys = Keys((args.run or sanitize_id(out.resolve().name)) if saved is None else saved.run)
     connect = connect_endpoint(args.listen)
     # Only what differs from the named preset travels, as MAPF_PRESET_OVERRIDES.
     full, named = cfg.model_dump(mode="json"), base.model_dump(mode="json")
@@ -119,18 +119,48 @@ def make_plan(args: argparse.Namespace) -> Plan:
         env.update({f"MAPF_{k.upper()}": v for k, v in extra.items()})
         return ServiceSpec(service, sid, env)
 
-    replay_dir = Path(out).resolve() / "checkpoint" / "replay"
+    # Every service that keeps state keeps it in the run directory: `--resume` continues it.
+    state = str(up_resume.state_dir(out))
     services = [
-        spec(REPLAY, "replay", checkpoint_dir=str(replay_dir)),
-        spec(TARGET_AVERAGER, "target_averager"),
+        spec(REPLAY, "replay", checkpoint_dir=str(up_resume.replay_dir(out))),
+        spec(TARGET_AVERAGER, "target_averager", state_dir=state),
     ]
     pins = agent_cpus(args.agent_workers, args.agent_threads, args.pin)
     for i, n in enumerate(split_slots(cfg.slots, args.agent_workers)):
         pin = {} if pins[i] is None else {"cpus": str(pins[i])}
         services.append(spec(AGENT_WORKER, f"agent_worker-{i}", slots=str(n), device=args.device,
-                             torch_threads=str(args.agent_threads), **pin))
+                             torch_threads=str(args.agent_threads), state_dir=state, **pin))
     per_env = math.ceil(cfg.episodes / args.env_workers)  # the supervisor also stops at the total
     for i in range(args.env_workers):
         services.append(spec(ENV_WORKER, f"env_worker-{i}", env_id=f"env-{i}",
-                             max_episodes=str(per_env)))
-    return Plan(cfg, Path(out), keys, args.listen, connect, args.device, services)
+                             max_episodes=str(per_env), state_dir=state))
+    if saved is None:
+        up_resume.check_fresh(out)
+    else:
+        up_resume.check_same_services(out, saved.services, {s.id: s.service for s in services})
+    return Plan(cfg, out, keys, args.listen, connect, args.device, services,
+                resume=saved is not None)
+
+
+def run_config(
+    args: argparse.Namespace,
+) -> tuple[TrainConfig, TrainConfig, Path, up_resume.SavedRun | None]:
+    """(named preset, config, run directory, the saved run if `--resume`): a resumed run keeps
+    its preset, overrides and run id; only --episodes (the run's total) may change."""
+    if args.resume is None:
+        base = get_preset(args.preset or "small")
+        cfg = apply_overrides(base, args.set, seed=args.seed, episodes=args.episodes)
+        out = args.out or Path("runs") / f"{cfg.name}-up-{time.strftime('%Y%m%d-%H%M%S')}"
+        return base, cfg, Path(out), None
+    out = Path(args.resume)
+    saved = up_resume.load_up_run(out)
+    fixed = {"--set": args.set, "--seed": args.seed is not None,
+             "--preset": args.preset not in (None, saved.cfg.name),
+             "--out": args.out is not None and Path(args.out).resolve() != out.resolve(),
+             "--run": args.run not in (None, saved.run)}
+    clash = [name for name, given in fixed.items() if given]
+    if clash:
+        raise ValueError(f"--resume {out}: {', '.join(clash)} would change the run; it goes on "
+                         "with its own settings (only --episodes, its total, may change)")
+    cfg = apply_overrides(saved.cfg, [], episodes=args.episodes)
+    return get_preset(cfg.name), cfg, out, saved

@@ -11,6 +11,7 @@ import torch
 from mapf.learn.runner import net_spec
 from mapf.learn.team import SlotTeam
 from mapf.learn.world_setup import spatial_shape
+from mapf.service_state import agent_state_path
 from mapf.wire.arrays import crc32
 from mapf.wire.messages import (
     ActMsg,
@@ -21,6 +22,7 @@ from mapf.wire.messages import (
     WireSpec,
 )
 from mapf.wire.pubsub import query
+from services.agent_worker import state as saved
 from services.agent_worker.acting import EnvState, act, complete, hold, take_unsent
 from services.agent_worker.settings import AgentSettings
 from services.agent_worker.training import Trainer
@@ -57,6 +59,9 @@ class AgentWorker:
             SLOTS: self.team.n_slots, "target_version": self.team.target_version,
             "last_round": -1 if self.last_round is None else self.last_round,
         })
+        self.state_path = None if s.state_dir is None else agent_state_path(s.state_dir, shell.id)
+        self.restored = self.restore()
+        self.next_save = time.monotonic() + s.state_every_s
 
     def run(self) -> int:
         self.fetch_target()
@@ -70,25 +75,62 @@ class AgentWorker:
                 if msg is not None:
                     self.observe(r.key, msg)
             self.trainer.poll()
+            if self.state_path is not None and time.monotonic() >= self.next_save:
+                self.save_state()  # what a SIGKILL can lose: at most state_every_s of learning
         for state in self.envs.values():  # a clean stop loses no finished transition
             self.push(state)
+        self.save_state()
         return 0
+
+    # ---- resume state ------------------------------------------------------------------------
+    def restore(self) -> bool:
+        """Slots, optimizer, θ⁻ and rng from this worker's state file; False if none."""
+        if self.state_path is None or not self.state_path.is_file():
+            return False
+        try:
+            got = saved.restore(self.state_path, self.team, self.rng, team_id=self.s.team)
+        except saved.StateMismatch as e:
+            self.shell.log.error("%s", e)
+            raise SystemExit(f"agent_worker: {e}") from None
+        self.last_round, self.trainer.credit = got.last_round, got.credit
+        self.shell.counters.set("updates", got.updates)  # run totals: the curve continues
+        self.shell.counters.set("restored_slots", self.team.n_slots)
+        self.shell.log.info("restored %d slots (θ⁻ v%d, %d updates) from %s", self.team.n_slots,
+                            self.team.target_version, got.updates, self.state_path)
+        return True
+
+    def save_state(self) -> None:
+        if self.state_path is None:
+            return
+        saved.save(self.state_path, self.team, self.rng, worker=self.shell.id, team_id=self.s.team,
+                   last_round=self.last_round, credit=self.trainer.credit)
+        self.next_save = time.monotonic() + self.s.state_every_s
 
     # ---- θ⁻ ----------------------------------------------------------------------------------
     def fetch_target(self) -> None:
-        """The newest θ⁻ into every slot: joiners start where the team is (common start)."""
+        """The newest θ⁻ into every slot: joiners start where the team is (common start).
+
+        A restored worker keeps its slots; a θ⁻ newer than its own is taken as in a round.
+        """
         deadline = time.monotonic() + self.s.target_wait_s
         while not self.shell.stopping:
             key = self.shell.keys.target(self.s.team)
             for r in query(self.shell.session, key, timeout_s=1.0):
+                if r.kind != "reply":  # zenoh's "Timeout" from a busy averager: no θ⁻ in it
+                    continue
                 msg = self.shell.decode(TargetMsg, r, track_seq=False)
-                if msg is not None and self._apply(r.key, msg, load_slots=True):
+                if msg is None:
+                    continue
+                if self.restored and msg.version <= self.team.target_version:
+                    return
+                if self._apply(r.key, msg, load_slots=not self.restored):
                     return
             if time.monotonic() >= deadline:
                 break
             time.sleep(0.2)
-        # Same preset, same seed: the slots already hold θ⁻ version 0.
-        self.shell.log.warning("no θ⁻ from the averager; starting from the initial weights")
+        # Same preset, same seed: the slots already hold θ⁻ version 0 (or their restored θ).
+        self.shell.log.warning("no θ⁻ from the averager; starting from the %s weights",
+                               "restored" if self.restored else "initial")
         self.shell.counters.inc("target_fetch_failed")
 
     def take_targets(self) -> None:

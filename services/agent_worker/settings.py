@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pydantic import Field, field_validator
 
-from services.settings import TorchSettings
+from services.settings import StateDir, TorchSettings
 
 
 class AgentSettings(TorchSettings):
@@ -23,6 +23,10 @@ class AgentSettings(TorchSettings):
     push_every: int = Field(4, ge=1, le=1000)
     not_yet_backoff_s: float = Field(0.2, ge=0)
     obs_queue: int = Field(256, ge=1)
+    # Slots, optimizer, θ⁻ and acting rng, written at a clean stop and every state_every_s
+    # (what a SIGKILL can lose): a restart with the same service id continues them.
+    state_dir: StateDir = None
+    state_every_s: float = Field(60.0, gt=0)
 
     @field_validator("device")
     @classmethod

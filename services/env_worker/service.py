@@ -10,6 +10,7 @@ import numpy as np
 
 from mapf.learn.schedule import linear_epsilon
 from mapf.learn.world_setup import reset_training_episode, world_config
+from mapf.service_state import env_state_path, load_json_state, save_json_state
 from mapf.wire.messages import TargetMsg
 from mapf.wire.pubsub import query
 from mapf.world.grid import GridWorld
@@ -40,6 +41,8 @@ class EnvWorker:
         )
         self.episode = 0
         self.global_step = 0
+        self.state_path = None if s.state_dir is None else env_state_path(s.state_dir, self.env_id)
+        self.boundary = self._rng_states()  # the rngs as the next episode will find them
         shell.counters.zero(
             "episodes", "env_steps", "obs_sent", "acts_received", "missing_actions",
             "stale_acts", "waits_for_workers", "steps_without_live_workers", "obs_resent",
@@ -52,8 +55,15 @@ class EnvWorker:
         })
 
     def run(self) -> int:
-        self.global_step = self._resume_step()
+        if not self.restore():
+            self.global_step = self._resume_step()
         self.shell.ready()
+        try:
+            return self._episodes()
+        finally:
+            self.save_state()  # a clean stop (or a crash) keeps the last finished episode
+
+    def _episodes(self) -> int:
         t_end = time.monotonic() + self.s.minutes * 60 if self.s.minutes else None
         while not self.shell.stopping:
             if self.s.max_episodes and self.episode >= self.s.max_episodes:
@@ -64,8 +74,40 @@ class EnvWorker:
             if workers:
                 result = self.run_episode(workers)
                 if result is not None:
+                    self.save_state()  # first: a kill after the metrics loses no episode
                     self.shell.publish_metrics(episode_result=result)
         return 0
+
+    # ---- resume state ----------------------------------------------------------------------
+    def _rng_states(self) -> dict[str, Any]:
+        return {"rng": self.rng.bit_generator.state,
+                "world_rng": self.world.rng.bit_generator.state}
+
+    def restore(self) -> bool:
+        """Episode, global step and rngs from the state file; False if there is none."""
+        if self.state_path is None or not self.state_path.is_file():
+            return False
+        data = load_json_state(self.state_path)
+        self.episode, self.global_step = int(data["episode"]), int(data["global_step"])
+        self.rng.bit_generator.state = data["rng"]
+        self.world.rng.bit_generator.state = data["world_rng"]
+        self.boundary = self._rng_states()
+        # Run totals, so the curve's env_steps and episodes continue rather than restart.
+        self.shell.counters.set("episodes", self.episode)
+        self.shell.counters.set("env_steps", self.global_step)
+        self.shell.counters.set("restored_episodes", self.episode)
+        self.shell.log.info("resumed at episode %d, global step %d from %s",
+                            self.episode, self.global_step, self.state_path)
+        return True
+
+    def save_state(self) -> None:
+        """The finished episodes, every step taken, and the rngs as of the last episode end:
+        an episode a stop cut short is drawn again, as the in-process runner's checkpoint does."""
+        if self.state_path is not None:
+            save_json_state(self.state_path, {
+                "env_id": self.env_id, "episode": self.episode,
+                "global_step": self.global_step, **self.boundary,
+            })
 
     def _resume_step(self) -> int:
         """Start the global step at θ⁻'s version × τ, so a restarted env keeps the rounds going."""
@@ -127,6 +169,7 @@ class EnvWorker:
                 break
         self.episode += 1
         self.shell.counters.inc("episodes")
+        self.boundary = self._rng_states()
         completion = self.world.completion()
         return {
             "env": self.env_id, "episode": self.episode, "global_step": self.global_step,

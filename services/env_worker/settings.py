@@ -5,7 +5,7 @@ from __future__ import annotations
 from pydantic import Field
 
 from mapf.wire.settings import Id
-from services.settings import PresetSettings
+from services.settings import PresetSettings, StateDir
 
 
 class EnvSettings(PresetSettings):
@@ -19,3 +19,5 @@ class EnvSettings(PresetSettings):
     seed: int | None = None  # default: preset seed + crc32(env id)
     worker_query_timeout_s: float = Field(1.0, gt=0)
     act_queue: int = Field(1024, ge=1)
+    # Episode, global step and rngs, written at each episode end: a restart continues them.
+    state_dir: StateDir = None

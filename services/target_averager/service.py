@@ -11,6 +11,7 @@ import torch
 from mapf.learn.averaging import slot_weighted_mean
 from mapf.learn.ensemble import init_flat
 from mapf.learn.runner import net_spec
+from mapf.service_state import FORMAT, load_torch, save_torch_atomic, spec_dict, target_state_path
 from mapf.wire.arrays import crc32
 from mapf.wire.codec import encode
 from mapf.wire.keys import AGENT_WORKER
@@ -44,6 +45,8 @@ class TargetAverager:
         # Version 0 is the common initial network every worker starts from (DESIGN §4).
         self.target = self._target_msg(0, init_flat(spec, cfg.seed).numpy(), [], 1)
         self.target_payload = encode(self.target)
+        self.state_path = None if s.state_dir is None else target_state_path(s.state_dir, s.team)
+        self.restore()
         self.weights = shell.subscribe("weights", shell.keys.team_weights(s.team), s.weights_queue)
         self.queries = shell.queryable("target", self.key)
         shell.counters.zero(
@@ -122,10 +125,40 @@ class TargetAverager:
         self.target = self._target_msg(rnd.number, theta, workers, sum(counts))
         self.target_payload = encode(self.target)
         self.shell.pubs.put(self.key, self.target_payload, block=True)
+        self.save_state()  # after the put: the workers need not wait for the disk
         self.shell.counters.inc("rounds_closed")
         self.shell.log.info(
             "θ⁻ v%d from %s (%d slots)", rnd.number, ", ".join(workers), sum(counts)
         )
+
+    # ---- resume state ------------------------------------------------------------------------
+    def restore(self) -> None:
+        """θ⁻ from the state file: served at once, and rounds go on after its version."""
+        if self.state_path is None or not self.state_path.is_file():
+            return
+        data = load_torch(self.state_path)
+        if data["spec"] != spec_dict(self.spec) or data["team"] != self.team:
+            raise SystemExit(f"target_averager: {self.state_path}: saved for team "
+                             f"{data['team']!r}, network {data['spec']}; this averager is team "
+                             f"{self.team!r}, {spec_dict(self.spec)} (move the file away to "
+                             "start from version 0)")
+        theta = data["theta"].numpy()
+        self.target = self._target_msg(int(data["version"]), theta, list(data["contributors"]),
+                                       int(data["slot_count"]))
+        self.target_payload = encode(self.target)
+        self.shell.counters.set("restored_version", self.target.version)
+        self.shell.log.info("restored θ⁻ v%d from %s", self.target.version, self.state_path)
+
+    def save_state(self) -> None:
+        """The current θ⁻ (one network: ~0.4 MB for small), atomically."""
+        if self.state_path is None:
+            return
+        t = self.target
+        save_torch_atomic(self.state_path, {
+            "format": FORMAT, "team": self.team, "spec": spec_dict(self.spec),
+            "version": t.version, "theta": torch.from_numpy(np.array(t.theta, dtype=np.float32)),
+            "contributors": list(t.contributors), "slot_count": t.slot_count,
+        })
 
     def _target_msg(
         self, version: int, theta: np.ndarray, workers: list[str], slots: int

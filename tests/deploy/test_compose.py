@@ -137,7 +137,7 @@ def test_env_example_variables(rendered: list[Rendered]) -> None:
     # The other way round: each setting a compose file passes on is documented there,
     # except those the compose files fix (named in .env.example's comments).
     fixed = {"MAPF_SERVICE_ID", "MAPF_ZENOH__MULTICAST_SCOUTING", "MAPF_CHECKPOINT_DIR",
-             "MAPF_RUN_DIR"}
+             "MAPF_RUN_DIR", "MAPF_STATE_DIR"}
     assert set(used) - set(names) <= fixed, set(used) - set(names) - fixed
 
 
@@ -234,7 +234,8 @@ def test_router_ports_and_config_mount(rendered: list[Rendered]) -> None:
 
 
 @pytest.mark.parametrize(("service", "var"), [("replay", "MAPF_CHECKPOINT_DIR"),
-                                              ("recorder", "MAPF_RUN_DIR")])
+                                              ("recorder", "MAPF_RUN_DIR"),
+                                              ("target_averager", "MAPF_STATE_DIR")])
 def test_data_volumes(rendered: list[Rendered], service: str, var: str) -> None:
     mkdir = re.search(r"mkdir -p ([^\n&\\]+)", DOCKERFILE.read_text())
     assert mkdir is not None
