@@ -37,6 +37,11 @@ class TrainConfig(BaseModel):
     # The fraction of training draws that are a closed outline with a pattern inside it
     # (`enclosed_pattern`: more goals inside than agents start there, as in the test shapes).
     enclosure_fraction: float = Field(0.0, ge=0, le=1)
+    # (lo, hi): an enclosure's outline spans U(lo, hi) of the canvas side, its inside holds
+    # 0.5–2 × the outline's goals, and the goal count follows from it, not the density (a
+    # mandala's circle, whose inside lies beyond any one agent's view). None: the outline's
+    # size follows from the goal budget, so it stays within a view or two.
+    enclosure_span: tuple[float, float] | None = None
     # Each episode's pattern is drawn on a centred square canvas whose side is the grid's side
     # × U(pattern_extent_min, 1) (the test shapes sit in a centred frame; agents outside the
     # canvas start with nothing in view and must search). 1.0 = the whole grid.
@@ -94,6 +99,10 @@ class TrainConfig(BaseModel):
         if self.density_max is not None and self.density_min > self.density_max:
             raise ValueError(f"density_min ({self.density_min}) > density_max ({self.density_max})")
         check_scales(self.far_scales)
+        if self.enclosure_span is not None:
+            lo, hi = self.enclosure_span
+            if not 0 < lo <= hi <= 1:
+                raise ValueError(f"enclosure_span {self.enclosure_span}: need 0 < lo <= hi <= 1")
         if self.goals_max > self.size_max * self.size_max // 2:
             raise ValueError(f"goals_max ({self.goals_max}) too large for size_max {self.size_max}")
         return self

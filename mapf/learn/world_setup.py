@@ -54,7 +54,8 @@ def sample_training_episode(cfg: TrainConfig, rng: np.random.Generator) -> Episo
         lo = hi = int(np.clip(round(density * size * size), cfg.goals_min, hi))
     # The draw is made only when the setting is on: runs without it keep their random streams.
     if cfg.enclosure_fraction > 0 and rng.random() < cfg.enclosure_fraction:
-        drawn = enclosed_pattern(rng, canvas, canvas, hi, min(lo, hi))
+        span = None if cfg.enclosure_span is None else rng.uniform(*cfg.enclosure_span)
+        drawn = enclosed_pattern(rng, canvas, canvas, hi, min(lo, hi), span=span)
     else:
         drawn = random_pattern(rng, canvas, canvas, hi, min(lo, hi), inner_goals=cfg.inner_goals)
     goals = centred_in(drawn, size)

@@ -228,6 +228,7 @@ def random_pattern(
 
 def enclosed_pattern(
     rng: np.random.Generator, height: int, width: int, max_goals: int, min_goals: int = 1,
+    span: float | None = None,
 ) -> np.ndarray:
     """Bool (H, W): a closed outline (ellipse or rectangle, 1–2 cells thick) with a random
     pattern of any kind inside it, its goals kept whether or not they touch the outside.
@@ -235,7 +236,15 @@ def enclosed_pattern(
     The test shapes (a mandala's outer circle, a house's walls) enclose far more goals than
     the agents who start inside: the team must cross the outline before it closes, which a
     draw of `random_pattern` (outlines are drawn empty) never asks of it.
+
+    By default the outline's size follows from the goal budget (30–60 % of it), so on a
+    training grid it stays small and its inside lies within one view. With `span` the outline
+    spans that fraction of the grid's side instead, and its inside holds 0.5–2 × the
+    outline's goals (at most a quarter of the inside, as a mandala's circle holds about 2 ×
+    its own goals): the goal count then follows from the outline, not from `max_goals`.
     """
+    if span is not None:
+        return _spanning_enclosure(rng, height, width, span)
     if not 1 <= min_goals <= max_goals:
         raise ValueError(f"need 1 <= min_goals <= max_goals, got {min_goals}, {max_goals}")
     max_goals = min(max_goals, height * width)
@@ -247,15 +256,45 @@ def enclosed_pattern(
     a = float(np.clip(perimeter / (np.pi * (1 + q)), 2.0, 0.48 * min(height, width)))
     centre = (rng.uniform(a * q + 1, height - 2 - a * q) if height > 2 * a * q + 3 else height / 2,
               rng.uniform(a + 1, width - 2 - a) if width > 2 * a + 3 else width / 2)
+    ring = _outline(rng, height, width, centre, (a * q, a), t)
+    inside = ndimage.binary_fill_holes(ring) & ~ring
+    _fill_inside(rng, ring, inside, target - int(ring.sum()))
+    return _fit_count(rng, ring, min(min_goals, max_goals), max_goals)
+
+
+def _spanning_enclosure(
+    rng: np.random.Generator, height: int, width: int, span: float
+) -> np.ndarray:
+    """`enclosed_pattern` with an outline spanning `span` of the side, filled 0.5–2 × it."""
+    if not 0 < span <= 1:
+        raise ValueError(f"span must lie in (0, 1], got {span}")
+    t, q = _thickness(rng), rng.uniform(0.6, 1.0)
+    a = float(np.clip(span * min(height, width) / 2, 2.0, 0.48 * min(height, width)))
+    centre = ((height - 1) / 2 + rng.uniform(-1, 1) * max(0.0, height / 2 - 1 - a * q),
+              (width - 1) / 2 + rng.uniform(-1, 1) * max(0.0, width / 2 - 1 - a))
+    ring = _outline(rng, height, width, centre, (a * q, a), t)
+    inside = ndimage.binary_fill_holes(ring) & ~ring
+    want = min(int(round(ring.sum() * rng.uniform(0.5, 2.0))), int(inside.sum()) // 4)
+    _fill_inside(rng, ring, inside, want)
+    return ring
+
+
+def _outline(
+    rng: np.random.Generator, height: int, width: int, centre: tuple[float, float],
+    axes: tuple[float, float], t: int,
+) -> np.ndarray:
+    """A closed ellipse or rectangle `t` cells thick (half and half)."""
     ring = np.zeros((height, width), dtype=bool)
     if rng.random() < 0.5:
-        draw_polyline(ring, ellipse_points(centre, (a * q, a), rng.uniform(0, np.pi)), t,
-                      closed=True)
+        draw_polyline(ring, ellipse_points(centre, axes, rng.uniform(0, np.pi)), t, closed=True)
     else:
-        corners = np.array([[-1, -1], [-1, 1], [1, 1], [1, -1]]) * [a * q, a]
+        corners = np.array([[-1, -1], [-1, 1], [1, 1], [1, -1]]) * list(axes)
         draw_polyline(ring, corners + centre, t, closed=True)
-    inside = ndimage.binary_fill_holes(ring) & ~ring
-    rest = target - int(ring.sum())
+    return ring
+
+
+def _fill_inside(rng: np.random.Generator, ring: np.ndarray, inside: np.ndarray, rest: int) -> None:
+    """Add to `ring` (in place) about `rest` goals of random kinds inside the outline."""
     rows, cols = np.flatnonzero(inside.any(axis=1)), np.flatnonzero(inside.any(axis=0))
     if rest > 0 and rows.size:
         # Drawn on the interior's bounding box, so the budget lands inside the outline.
@@ -272,4 +311,3 @@ def enclosed_pattern(
             n = min(want - have, room.size)
             content |= random_pattern_of_kind(rng, kind, h, w, n, n, True) & room
         ring[box] |= _fit_count(rng, content, 1, want) if content.any() else content
-    return _fit_count(rng, ring, min(min_goals, max_goals), max_goals)

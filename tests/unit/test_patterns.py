@@ -150,3 +150,20 @@ def test_enclosure_fraction_draws_enclosures_for_training() -> None:
         return float(np.mean([_sealed_goals(m) > 0 for m in draws]))
     assert share(plain) < 0.15
     assert share(mixed) > 0.35
+
+
+def test_spanning_enclosures_reach_across_the_grid_and_hold_more_inside() -> None:
+    from scipy import ndimage
+
+    for seed in range(20):
+        m = patterns.enclosed_pattern(np.random.default_rng(seed), 44, 44, 50, 10, span=0.7)
+        rows, cols = np.flatnonzero(m.any(axis=1)), np.flatnonzero(m.any(axis=0))
+        # The outline spans about 0.7 of the side (an ellipse's short axis is ≥ 0.6 of it).
+        assert max(rows[-1] - rows[0], cols[-1] - cols[0]) >= 0.6 * 44
+        inside = ndimage.binary_fill_holes(m) & ~m
+        assert inside.sum() >= 100  # closed: a hole holds the outline's free inside
+        # The count follows the outline and its filling, not the budget of 50.
+        assert m.sum() > 50
+        assert _sealed_goals(m) > 0
+    with pytest.raises(ValueError, match="span"):
+        patterns.enclosed_pattern(np.random.default_rng(0), 20, 20, 10, span=1.5)
