@@ -22,6 +22,7 @@ from scipy import ndimage
 
 from mapf.learn.evaluate import LearnedPolicy, run_episode
 from mapf.learn.runner import net_spec
+from mapf.learn.world_setup import view_fields
 from mapf.rundir import load_settings
 from mapf.world.grid import GridWorld, WorldConfig
 from mapf.world.seal import grid_distance
@@ -43,7 +44,7 @@ def main() -> None:
     policy = LearnedPolicy(flat, net_spec(cfg))
     goals = shape_mask(a.shape, a.size, a.size)
     world = GridWorld(WorldConfig(k=cfg.k, max_steps=a.steps, commit_on=cfg.commit_on,
-                                  far_scales=cfg.far_scales), seed=a.seed)
+                                  **view_fields(cfg)), seed=a.seed)
     result = run_episode(world, goals, policy, a.steps, n_agents=a.agents)
 
     pos, done = world.positions, world.committed

@@ -19,6 +19,7 @@ from mapf.commands.evaluation import (
 )
 from mapf.learn.evaluate import EpisodeResult
 from mapf.learn.presets import TrainConfig
+from mapf.learn.world_setup import view_fields
 from mapf.rundir import load_settings
 from mapf.world.grid import COMMIT_RULES, CommitRule, WorldConfig
 
@@ -108,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
         policy, pattern, size=size, k=k, steps=steps, episodes=episodes, seed=args.seed,
         goals_range=default_goals_range(cfg, size), agents=args.agents, gif=args.gif,
         on_episode=on_episode, commit_on=commit_rule(args.commit_on, cfg),
-        far_scales=cfg.far_scales if cfg is not None else (),
+        view=view_fields(cfg) if cfg is not None else None,
     )
     summary["policy"] = args.policy
     plot = args.plot or (args.json.with_suffix(".png") if args.json else _default_plot(

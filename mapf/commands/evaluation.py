@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -126,13 +126,14 @@ def evaluate(
     seed: int,
     goals_range: tuple[int, int],
     commit_on: CommitRule = "stay",
-    far_scales: tuple[int, ...] = (),
+    view: Mapping[str, Any] | None = None,
     agents: int | None = None,
     gif: Path | None = None,
     on_episode: Callable[[int, EpisodeResult], None] | None = None,
 ) -> tuple[dict[str, Any], list[EpisodeResult]]:
-    """Run the protocol; the first episode is recorded to a GIF when asked."""
-    config = WorldConfig(k=k, max_steps=steps, commit_on=commit_on, far_scales=far_scales)
+    """Run the protocol; the first episode is recorded to a GIF when asked. `view`: the
+    WorldConfig fields a learned policy's input needs (`world_setup.view_fields`)."""
+    config = WorldConfig(k=k, max_steps=steps, commit_on=commit_on, **(view or {}))
     world = GridWorld(config, seed=seed)
     results: list[EpisodeResult] = []
     for i, goals in enumerate(pattern.masks(size, episodes, seed, goals_range)):

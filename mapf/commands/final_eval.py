@@ -14,6 +14,7 @@ from mapf.commands.zero_shot import ZeroShotProbe
 from mapf.learn.evaluate import LearnedPolicy
 from mapf.learn.presets import TrainConfig
 from mapf.learn.runner import net_spec
+from mapf.learn.world_setup import view_fields
 from mapf.world.baselines import GreedyPolicy, Policy, RandomPolicy
 
 
@@ -35,7 +36,7 @@ def final_evaluation(run_dir: Path, target_flat: torch.Tensor, cfg: TrainConfig)
             gif = out / f"{label}.gif" if name == "learned" else None
             s, results = evaluate(policy, pattern, size=size, k=cfg.k, steps=steps,
                                   episodes=episodes, seed=0, goals_range=goals, gif=gif,
-                                  commit_on=cfg.commit_on, far_scales=cfg.far_scales)
+                                  commit_on=cfg.commit_on, view=view_fields(cfg))
             summary[f"{label}/{name}"] = s
             curves[name] = results
         write_plot(curves, steps, out / f"{label}_completion.png", f"{label} {size}x{size}")

@@ -12,6 +12,7 @@ from typing import Any
 from mapf.commands.argtypes import non_negative_int, positive_int
 from mapf.commands.eval_cmd import commit_rule
 from mapf.commands.evaluation import PatternSpec, default_goals_range, evaluate, make_policy
+from mapf.learn.world_setup import view_fields
 from mapf.rundir import load_settings
 from mapf.world.grid import COMMIT_RULES
 from mapf.world.shapes import SHAPES
@@ -69,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
                 policy, PatternSpec(shape=shape), size=args.size, k=cfg.k, steps=args.steps,
                 episodes=args.episodes, seed=args.seed,
                 goals_range=default_goals_range(cfg, args.size), agents=agents.get(shape),
-                gif=gif, commit_on=rule, far_scales=cfg.far_scales,
+                gif=gif, commit_on=rule, view=view_fields(cfg),
             )
             table.setdefault(shape, {})[name] = summary
             print(f"{shape:8s} {name:8s} completion {summary['completion']:.3f} "

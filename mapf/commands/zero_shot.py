@@ -12,6 +12,7 @@ from mapf.commands.evaluation import PatternSpec, evaluate
 from mapf.learn.evaluate import EpisodeResult, LearnedPolicy
 from mapf.learn.presets import TrainConfig
 from mapf.learn.runner import net_spec
+from mapf.learn.world_setup import view_fields
 from mapf.world.baselines import Policy
 
 
@@ -36,7 +37,7 @@ class ZeroShotProbe:
         return evaluate(
             policy, PatternSpec(shape=self.shape), size=self.size, k=cfg.k, steps=self.steps,
             episodes=self.episodes, seed=0, goals_range=(1, 1), agents=self.agents,
-            commit_on=cfg.commit_on, far_scales=cfg.far_scales,
+            commit_on=cfg.commit_on, view=view_fields(cfg),
         )
 
     def learned(self, target_flat: torch.Tensor, cfg: TrainConfig) -> dict[str, Any]:

@@ -25,6 +25,8 @@ class TrainConfig(BaseModel):
     # The far view (`mapf.world.farview`): block sides of the coarse 3×3 views of open goals
     # and free agents appended to the features. () = the paper's observation.
     far_scales: tuple[int, ...] = ()
+    # Committed agents show in the window's wall channel too (WorldConfig.committed_as_wall).
+    committed_as_wall: bool = False
     # DESIGN §3: commit by choosing STAY on an uncovered own goal ("stay", the paper's), or on
     # entering one ("enter", MAgent's arrange). Run directories without it load as "enter".
     commit_on: CommitRule = "stay"

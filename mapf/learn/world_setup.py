@@ -7,6 +7,7 @@ torch) saves those services torch's import time and memory.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -20,8 +21,14 @@ def world_config(cfg: TrainConfig, max_steps: int | None = None) -> WorldConfig:
     return WorldConfig(
         k=cfg.k, n_teams=1, max_steps=max_steps or cfg.max_steps, commit_on=cfg.commit_on,
         shallow_commit_penalty=cfg.shallow_commit_penalty,
-        fill_order_penalty=cfg.fill_order_penalty, far_scales=cfg.far_scales,
+        fill_order_penalty=cfg.fill_order_penalty, **view_fields(cfg),
     )
+
+
+def view_fields(cfg: TrainConfig) -> dict[str, Any]:
+    """The WorldConfig fields that shape what a preset's network sees: every world a θ⁻ of
+    this preset acts in (training, evaluation, the probe) must be built with them."""
+    return {"far_scales": cfg.far_scales, "committed_as_wall": cfg.committed_as_wall}
 
 
 def feature_count(cfg: TrainConfig) -> int:

@@ -56,6 +56,10 @@ class WorldConfig:
     fill_order_penalty: float = 0.0
     # Block sides of the far view (`farview`): () = the paper's observation, the window only.
     far_scales: tuple[int, ...] = ()
+    # Committed agents also set the wall bit of the window (they are obstacles for good):
+    # without it a wall of committed agents looks like a crowd of agents standing still.
+    # False = the paper's observation.
+    committed_as_wall: bool = False
 
     def __post_init__(self) -> None:
         check_scales(self.far_scales)
@@ -243,6 +247,8 @@ class GridWorld:
             if cfg.shallow_commit_penalty and self._stay_commits:
                 rewards[fresh] -= cfg.shallow_commit_penalty * self._shallow(fresh)
             self._obs.cover_goals(cells[fresh], self._teams[fresh])
+            if cfg.committed_as_wall:
+                self._obs.mark_walls(cells[fresh])
         self._committed = committed
         self.t += 1
         self._last_action = act

@@ -106,6 +106,10 @@ class ObsBuilder:
         idx = (teams * (self.hp * self.wp) + cells - self._corner)[:, None] + self._box[None, :]
         np.subtract.at(self._cnt_flat, idx.reshape(-1), 1)
 
+    def mark_walls(self, cells: np.ndarray) -> None:
+        """Padded flat `cells` are obstacles for good from now on, in every team's view."""
+        self.code[:, cells] |= self.bits[0]
+
     def frames(self, cells: np.ndarray, teams: np.ndarray) -> np.ndarray:
         """bool (n, C, V, V): each agent's current view (centred on padded flat `cells`)."""
         n, side = cells.size, self.side

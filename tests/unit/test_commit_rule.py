@@ -240,3 +240,20 @@ def test_held_out_patterns_follow_the_training_densities() -> None:
     assert default_goals_range(cfg, 150) == (450, 1350)
     plain = get_preset("tiny")  # no densities: the goal counts scale with the area
     assert default_goals_range(plain, plain.eval_size) == (plain.goals_min, plain.goals_max)
+
+
+def test_committed_as_wall_marks_committed_agents_in_the_wall_channel() -> None:
+    goals = np.zeros((5, 5), dtype=bool)
+    goals[2, 2] = True
+    seen = {}
+    for flag in (False, True):
+        world = GridWorld(WorldConfig(k=1, commit_on="stay", committed_as_wall=flag), seed=0)
+        world.reset(goals, n_agents=2, positions=np.array([[2, 2], [2, 1]]))
+        obs = world.step(np.array([STAY, STAY])).obs
+        assert world.committed.tolist() == [True, False]
+        # Agent 1 looks right at the committed agent: centre (1, 1), the goal cell at (1, 2).
+        seen[flag] = obs.spatial[1, 1, :, 1, 2]  # frame t: walls, own agents, own goals
+        # The standing, uncommitted agent 1 is never a wall in agent 0's view.
+        assert not obs.spatial[0, 1, 0, 1, 0]
+    assert seen[False].tolist() == [False, True, False]
+    assert seen[True].tolist() == [True, True, False]
