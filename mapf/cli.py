@@ -1,4 +1,4 @@
-"""The `mapf` command: up (services over zenoh), train, eval, suite, compare, bench, router."""
+"""The `mapf` command: up, train, eval, suite, compare, bench, router, chaos (see docs/usage.md)."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ from collections.abc import Sequence
 
 from mapf.commands import (
     bench_cmd,
+    chaos_cmd,
     compare_cmd,
     eval_cmd,
     router_cmd,
@@ -27,6 +28,7 @@ def build_parser() -> argparse.ArgumentParser:
     compare_cmd.add_parser(sub)
     bench_cmd.add_parser(sub)
     router_cmd.add_parser(sub)
+    chaos_cmd.add_parser(sub)
     return parser
 
 

@@ -3,26 +3,28 @@
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 import signal
 import subprocess
 import sys
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import mapf
+from mapf.rundir import write_json_atomic
 
 # The source tree holding `mapf` also holds `services`: children run the same code as we do.
 SOURCE_ROOT = Path(mapf.__file__).resolve().parents[1]
 PARENT_VAR = "_MAPF_UP_PARENT"  # not MAPF_: it is ours, no service setting
 STOP_WAIT_S = 5.0
+PIDS = "pids.json"  # in the log directory: every child's current pid, rewritten on a restart
 
-# Runs in the child before it becomes `python -m services.<name>`: ask the kernel to SIGTERM it
-# when `mapf up` dies, even by SIGKILL (PR_SET_PDEATHSIG survives execve). If the parent is
-# already gone (it died between fork and prctl), exit at once instead of running unowned.
+# Runs in the child before it becomes `python -m <module> [args]` (services.<name>, or
+# `mapf.cli router|up` under `mapf chaos`): ask the kernel to SIGTERM it when its parent dies,
+# even by SIGKILL (PR_SET_PDEATHSIG survives execve). If the parent is already gone (it died
+# between fork and prctl), exit at once instead of running unowned.
 _BOOT = """\
 import ctypes, os, signal, sys
 try:
@@ -31,7 +33,7 @@ except (OSError, AttributeError):
     pass  # not Linux: the process group and the supervisor's finally still apply
 if os.getppid() != int(os.environ.get("_MAPF_UP_PARENT", "0")):
     sys.exit(70)
-os.execv(sys.executable, [sys.executable, "-m", sys.argv[1]])
+os.execv(sys.executable, [sys.executable, "-m", *sys.argv[1:]])
 """
 
 
@@ -75,6 +77,20 @@ def child_environment(extra: Mapping[str, str]) -> dict[str, str]:
     return env
 
 
+def spawn_owned(
+    module: str, args: Sequence[str], log: Path, env: Mapping[str, str]
+) -> subprocess.Popen[bytes]:
+    """`python -m module args` in its own process group, output appended to `log`, SIGTERMed
+    by the kernel if we die."""
+    with log.open("ab") as fh:
+        return subprocess.Popen(
+            [sys.executable, "-c", _BOOT, module, *args], env=child_environment(env),
+            stdin=subprocess.DEVNULL, stdout=fh, stderr=subprocess.STDOUT,
+            # Own group: a terminal Ctrl-C reaches only us, and we stop them in order.
+            process_group=0,
+        )
+
+
 class Launcher:
     """Owns the children: each in its own process group, output in logs/<id>.log."""
 
@@ -85,23 +101,29 @@ class Launcher:
         self.killed: list[str] = []  # children that needed SIGKILL
 
     def start(self, spec: ServiceSpec) -> Child:
-        log = self.log_dir / f"{spec.id}.log"
-        with log.open("ab") as fh:
-            popen = subprocess.Popen(
-                [sys.executable, "-c", _BOOT, f"services.{spec.service}"],
-                env=child_environment(spec.env), stdin=subprocess.DEVNULL, stdout=fh,
-                stderr=subprocess.STDOUT,
-                # Own group: a terminal Ctrl-C reaches only us, and we stop them in order.
-                process_group=0,
-            )
-        child = Child(spec, popen, log, time.monotonic())
+        child = self._spawn(spec)
         self.children.append(child)
         self._write_pids()
         return child
 
+    def restart(self, old: Child, why: str) -> Child:
+        """The same spec again in `old`'s place (its log goes on, a marker line first)."""
+        with old.log.open("a") as fh:
+            fh.write(f"---- mapf up: {old.name} (pid {old.popen.pid}) {why}; restarted ----\n")
+        child = self._spawn(old.spec)
+        self.children[self.children.index(old)] = child
+        self._write_pids()
+        return child
+
+    def _spawn(self, spec: ServiceSpec) -> Child:
+        log = self.log_dir / f"{spec.id}.log"
+        popen = spawn_owned(f"services.{spec.service}", [], log, spec.env)
+        return Child(spec, popen, log, time.monotonic())
+
     def _write_pids(self) -> None:
+        # Read while we run (`mapf chaos` picks its targets here): never half a file.
         pids = {"mapf_up": os.getpid(), **{c.name: c.popen.pid for c in self.children}}
-        (self.log_dir / "pids.json").write_text(json.dumps(pids, indent=2))
+        write_json_atomic(self.log_dir / PIDS, pids)
 
     def exited(self) -> list[Child]:
         """Children that have exited (returncode set)."""

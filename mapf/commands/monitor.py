@@ -49,6 +49,11 @@ class Monitor:
         self.ctl = BoundedSubscriber(session, keys.ctl("stop"), maxsize=16)
         self.alive = LivelinessWatcher(session, keys.all_alive())
         self.latest: dict[tuple[str, str], dict[str, int | float]] = {}
+        # A restarted service counts from 0 again (a new epoch): its earlier processes' last
+        # counters are kept, so counters.json still shows what they lost.
+        self.epochs: dict[tuple[str, str], int] = {}
+        self.earlier: dict[tuple[str, str], list[dict[str, int | float]]] = {}
+        self.alive_since: dict[str, float] = {}  # service id → when its token last appeared
         self.episodes = 0
         self.env_steps0 = self.updates0 = 0  # where a resumed run stood: rates count from here
         self.target_version = -1
@@ -59,6 +64,9 @@ class Monitor:
     # ---- what is up ------------------------------------------------------------------------
     def alive_ids(self) -> set[str]:
         """Service ids with a liveliness token now; the first env worker's starts the clock."""
+        for key, up in self.alive.poll():
+            if up:
+                self.alive_since[key.rsplit("/", 1)[-1]] = time.monotonic()
         members = self.alive.members()
         if self.start is None and any(f"/{ENV_WORKER}/" in k for k in members):
             self.start_clock()
@@ -87,7 +95,12 @@ class Monitor:
             if msg is None:
                 continue
             self.seqs.observe(msg.producer, msg.epoch, msg.seq, r.key)
-            self.latest[(msg.service, msg.id)] = dict(msg.counters)
+            who = (msg.service, msg.id)
+            if self.epochs.setdefault(who, msg.epoch) != msg.epoch:
+                self.epochs[who] = msg.epoch
+                if who in self.latest:
+                    self.earlier.setdefault(who, []).append(self.latest[who])
+            self.latest[who] = dict(msg.counters)
             if msg.service == ENV_WORKER and msg.episode_result is not None:
                 records.append(self._record(dict(msg.episode_result)))
         newest: TargetMsg | None = None
@@ -184,11 +197,19 @@ class Monitor:
             **self.seqs.counters(),
         }
 
-    def write_counters(self, path: Path, exit_codes: Mapping[str, int | None]) -> None:
-        """Every service's last counters, the monitor's own and the exit codes, for debugging."""
+    def write_counters(
+        self, path: Path, exit_codes: Mapping[str, int | None],
+        restarts: Mapping[str, Any] | None = None,
+    ) -> None:
+        """Every service's last counters, the monitor's own and the exit codes, for debugging;
+        with restarts, also those and the last counters of each earlier process of a service."""
         data: dict[str, Any] = {f"{s}/{i}": c for (s, i), c in sorted(self.latest.items())}
         data["mapf_up/monitor"] = self.summary()
         data["mapf_up/exit_codes"] = dict(exit_codes)
+        if restarts is not None:
+            data["mapf_up/restarts"] = dict(restarts)
+            data["mapf_up/earlier_processes"] = {
+                f"{s}/{i}": runs for (s, i), runs in sorted(self.earlier.items())}
         write_json_atomic(path, data)
 
     def close(self) -> None:

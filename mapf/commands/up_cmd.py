@@ -8,16 +8,17 @@ import signal
 import sys
 import time
 from contextlib import ExitStack
-from pathlib import Path
 from types import FrameType
 from typing import Any
 
-from mapf.commands import up_resume, zero_shot
-from mapf.commands.argtypes import non_negative_int, positive_float, positive_int
+import zenoh
+
+from mapf.commands import up_args, up_resume
 from mapf.commands.final_eval import final_evaluation
 from mapf.commands.launcher import STOP_WAIT_S, Child, Launcher
 from mapf.commands.monitor import Monitor
 from mapf.commands.progress import Progress
+from mapf.commands.restarts import Restarter, RestartPolicy, env_done
 from mapf.commands.targets import RunAverage, run_fraction
 from mapf.commands.up_plan import TEAM, Plan, make_plan
 from mapf.commands.zero_shot import ProbeClock, ZeroShotProbe
@@ -25,10 +26,12 @@ from mapf.learn.runner import net_spec
 from mapf.rundir import RunDir
 from mapf.wire.keys import ENV_WORKER
 from mapf.wire.session import Router, SessionError, open_session
-from mapf.wire.settings import DEFAULT_ROUTER, ZenohSettings
+from mapf.wire.settings import ZenohSettings
 
 START_TIMEOUT_S = 120.0  # torch imports on a loaded 2-core machine take a while
 POLL_S = 0.2
+CONNECT_TIMEOUT_S = 10.0
+ALL_UP = "mapf up: all services up"  # `mapf chaos` starts its clock at this line
 
 
 class PortTaken(ValueError):
@@ -37,36 +40,7 @@ class PortTaken(ValueError):
 
 def add_parser(sub: Any) -> None:
     p = sub.add_parser("up", help="distributed training on this machine: router + services")
-    p.add_argument("--preset", default=None, help="tiny | small | paper (default small)")
-    p.add_argument("--resume", type=Path, default=None, metavar="RUN_DIR",
-                   help="continue the `mapf up` run in RUN_DIR where it stopped (its settings; "
-                        "--episodes is the run's total, --minutes a further budget)")
-    p.add_argument("--agent-workers", type=positive_int, default=2, help="agent worker processes")
-    p.add_argument("--agent-threads", type=positive_int, default=1,
-                   help="torch threads per agent worker (default 1: processes share the cores)")
-    p.add_argument("--env-workers", type=positive_int, default=1, help="env worker processes")
-    p.add_argument("--pin", action=argparse.BooleanOptionalAction, default=True,
-                   help="give each agent worker its own core(s) when there are enough "
-                        "(default on)")
-    p.add_argument("--minutes", type=positive_float, default=None,
-                   help="wall-clock training budget")
-    p.add_argument("--out", type=Path, default=None,
-                   help="run directory (default runs/<preset>-up-<time>)")
-    p.add_argument("--listen", default=DEFAULT_ROUTER,
-                   help=f"the router's endpoint (default {DEFAULT_ROUTER})")
-    p.add_argument("--zenoh-mode", choices=["peer", "client"], default="peer",
-                   help="how the services join: peer (default: they also talk to each other "
-                        "directly on loopback; the router keeps discovery and outside "
-                        "watchers) or client (every message through the router)")
-    p.add_argument("--run", default=None, help="run id in the keys (default: from --out)")
-    p.add_argument("--device", default="cpu", help="agent workers' device: cpu | cuda")
-    p.add_argument("--seed", type=non_negative_int, default=None)
-    p.add_argument("--episodes", type=positive_int, default=None,
-                   help="override the preset's episode count")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override any preset field, e.g. --set lr=1e-3")
-    p.add_argument("--no-eval", action="store_true", help="skip the final evaluation")
-    zero_shot.add_argument(p)
+    up_args.add_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -97,44 +71,40 @@ class Stopper:
             signal.signal(s, old)
 
 
-def describe_exit(child: Child) -> str:
-    rc = child.popen.returncode
-    how = f"was killed by {signal.Signals(-rc).name}" if rc < 0 else f"exited with code {rc}"
-    tail = "\n".join(f"    {line}" for line in child.tail(15).splitlines())
-    return f"{child.name} {how} (log {child.log}); last lines:\n{tail}"
-
-
 def run(args: argparse.Namespace) -> int:
-    plan = make_plan(args)
+    plan, policy = make_plan(args), up_args.restart_policy(args)
     stopper = Stopper()
     try:
-        return up(plan, args.no_eval, args.minutes, stopper, args.zero_shot_every)
+        return up(plan, args.no_eval, args.minutes, stopper, args.zero_shot_every, policy)
     finally:
         stopper.restore()
 
 
 def up(
-    plan: Plan, no_eval: bool, minutes: float | None, stopper: Stopper, zero_shot_every: float
+    plan: Plan, no_eval: bool, minutes: float | None, stopper: Stopper, zero_shot_every: float,
+    policy: RestartPolicy | None = None,
 ) -> int:
     """Start, supervise, stop (always, in reverse order of starting), then evaluate."""
     with ExitStack() as stack:
-        router = open_router(plan.listen)  # first: a taken port fails before anything starts
-        stack.callback(router.close)
+        # First: a taken port or an unreachable router fails before anything is written.
+        if plan.listen is not None:
+            stack.callback(open_router(plan.listen).close)
+        stack.callback((session := open_monitor_session(plan)).close)
         run_dir = RunDir(plan.out, plan.cfg, extra={
             "runner": "up", "device": plan.device, "run": plan.keys.run, "listen": plan.listen,
-            "team": TEAM, "services": {s.id: s.service for s in plan.services},
+            "connect": plan.connect, "team": TEAM,
+            "services": {s.id: s.service for s in plan.services},
         })
         stack.callback(run_dir.close)
-        session = open_session(ZenohSettings(mode="client", connect=[plan.connect]), timeout_s=10)
-        stack.callback(session.close)
         monitor = Monitor(session, plan.keys, TEAM, run_dir, plan.cfg)
         stack.callback(monitor.close)
         if plan.resume:
             resume_monitor(plan, monitor)
         launcher = Launcher(run_dir.path / "logs")
-        stack.callback(shut_down, launcher, monitor)  # runs first, also on a crash
+        restarter = Restarter(launcher, policy or RestartPolicy())
+        stack.callback(shut_down, launcher, monitor, restarter)  # runs first, also on a crash
         average = RunAverage(plan.cfg, run_dir.path, net_spec(plan.cfg), resume=plan.resume)
-        failure = supervise(plan, launcher, monitor, stopper, minutes, zero_shot_every, average)
+        failure = supervise(plan, restarter, monitor, stopper, minutes, zero_shot_every, average)
     if failure is not None:
         print(f"mapf up: {failure}", file=sys.stderr)
         return 1
@@ -154,6 +124,20 @@ def up(
     return 0
 
 
+def open_monitor_session(plan: Plan) -> zenoh.Session:
+    """Our own client session on the router; with --connect, a clear error if none answers."""
+    try:
+        return open_session(ZenohSettings(mode="client", connect=[plan.connect]),
+                            timeout_s=CONNECT_TIMEOUT_S)
+    except SessionError:
+        if plan.listen is not None:
+            raise
+        raise ValueError(
+            f"--connect {plan.connect}: no zenoh router answered there within "
+            f"{CONNECT_TIMEOUT_S:.0f}s; start one (`mapf router --listen {plan.connect}`) or "
+            "leave --connect out to start our own") from None
+
+
 def resume_monitor(plan: Plan, monitor: Monitor) -> None:
     """The Monitor numbers episodes and counts rates on from where the run stopped."""
     at = up_resume.where_it_stopped(plan.out)
@@ -163,25 +147,28 @@ def resume_monitor(plan: Plan, monitor: Monitor) -> None:
 
 
 def supervise(
-    plan: Plan, launcher: Launcher, monitor: Monitor, stopper: Stopper, minutes: float | None,
+    plan: Plan, restarter: Restarter, monitor: Monitor, stopper: Stopper, minutes: float | None,
     zero_shot_every: float, average: RunAverage,
 ) -> str | None:
-    """Start every service, wait for them, train; a failure message if a child died."""
+    """Start every service, wait for them, train; a failure message if a child died (and,
+    with --restart-failed, could not be restarted)."""
+    launcher = restarter.launcher
     for s in plan.services:
         launcher.start(s)
-    print(f"mapf up: router on {plan.listen}, run {plan.keys.run!r}, "
+    where = f"router on {plan.listen}" if plan.listen else f"joined the router at {plan.connect}"
+    print(f"mapf up: {where}, run {plan.keys.run!r}, "
           f"{len(plan.services)} services (logs in {launcher.log_dir})", flush=True)
-    failure = wait_until_up(launcher, monitor, stopper)
+    failure = wait_until_up(restarter, monitor, stopper)
     if failure is not None or stopper.reason is not None:
         return failure
     monitor.fetch_target()  # θ⁻ version 0 at once: target.pt exists from the start
-    failure = train(plan, launcher, monitor, stopper, minutes, zero_shot_every, average)
+    failure = train(plan, restarter, monitor, stopper, minutes, zero_shot_every, average)
     if failure is None:
         monitor.fetch_target()  # the newest θ⁻, before the averager goes
     return failure
 
 
-def shut_down(launcher: Launcher, monitor: Monitor) -> None:
+def shut_down(launcher: Launcher, monitor: Monitor, restarter: Restarter) -> None:
     """Stop every child, then take their final metrics and record every service's counters."""
     t0 = time.monotonic()
     codes = launcher.stop_all()
@@ -191,23 +178,26 @@ def shut_down(launcher: Launcher, monitor: Monitor) -> None:
     print(f"mapf up: {len(codes)} services stopped in {time.monotonic() - t0:.1f}s", flush=True)
     time.sleep(0.3)  # the services' last metrics, published as they closed, are in flight
     monitor.poll()
-    monitor.write_counters(launcher.log_dir / "counters.json", exit_codes=codes)
+    restarts = restarter.summary() if restarter.policy.enabled else None
+    monitor.write_counters(launcher.log_dir / "counters.json", exit_codes=codes, restarts=restarts)
 
 
-def wait_until_up(launcher: Launcher, monitor: Monitor, stopper: Stopper) -> str | None:
+def wait_until_up(restarter: Restarter, monitor: Monitor, stopper: Stopper) -> str | None:
     """Wait for every service's liveliness token; a failure message if one died or none came."""
+    launcher = restarter.launcher
     want = {c.name for c in launcher.children}
     deadline = time.monotonic() + START_TIMEOUT_S
     t0 = time.monotonic()
     while stopper.reason is None:
         # An env worker that exits 0 at once is done: a resumed run already at its episodes.
         done = {c.name for c in launcher.exited() if env_done(c)}
-        dead = [c for c in launcher.exited() if c.name not in done]
-        if dead:
-            return describe_exit(dead[0])
-        missing = want - done - monitor.alive_ids()
+        alive = monitor.alive_ids()
+        failure = restarter.check(monitor.alive_since)
+        if failure is not None:
+            return failure
+        missing = want - done - alive
         if not missing:
-            print(f"mapf up: all services up in {time.monotonic() - t0:.1f}s", flush=True)
+            print(f"{ALL_UP} in {time.monotonic() - t0:.1f}s", flush=True)
             return None
         if time.monotonic() >= deadline:
             return f"{', '.join(sorted(missing))} not up after {START_TIMEOUT_S:.0f}s (see logs)"
@@ -216,7 +206,7 @@ def wait_until_up(launcher: Launcher, monitor: Monitor, stopper: Stopper) -> str
 
 
 def train(
-    plan: Plan, launcher: Launcher, monitor: Monitor, stopper: Stopper, minutes: float | None,
+    plan: Plan, restarter: Restarter, monitor: Monitor, stopper: Stopper, minutes: float | None,
     zero_shot_every: float, average: RunAverage,
 ) -> str | None:
     """Progress until the budget, the episodes, a signal or ctl/stop; a message on a crash.
@@ -227,7 +217,6 @@ def train(
     deadline = start + minutes * 60 if minutes else None
     probe, clock = ZeroShotProbe(), ProbeClock(zero_shot_every, start)
     progress = Progress(total=plan.cfg.episodes, start=monitor.episodes)
-    envs = [c for c in launcher.children if c.spec.service == ENV_WORKER]
     reason: str | None = None
     try:
         while reason is None:
@@ -235,9 +224,12 @@ def train(
                 progress.update(rec)
             monitor.offer_target(average, run_fraction(time.monotonic() - start, minutes,
                                                        monitor.episodes, plan.cfg.episodes))
-            for c in launcher.exited():
-                if not env_done(c):
-                    return describe_exit(c)
+            monitor.alive_ids()  # token times: when a restarted service is back
+            failure = restarter.check(monitor.alive_since)
+            if failure is not None:
+                return failure
+            # Looked up each time: a restarted env worker is a new Child.
+            envs = [c for c in restarter.launcher.children if c.spec.service == ENV_WORKER]
             reason = stop_reason(plan, monitor, stopper, deadline, envs)
             if reason is None and clock.due(time.monotonic()):
                 log_probe(monitor, probe, start)
@@ -247,11 +239,6 @@ def train(
         progress.close()
     print(f"mapf up: stopping ({reason})", flush=True)
     return None
-
-
-def env_done(child: Child) -> bool:
-    """An env worker that exited 0: done with its episodes, not a failure."""
-    return child.spec.service == ENV_WORKER and child.popen.returncode == 0
 
 
 def log_probe(monitor: Monitor, probe: ZeroShotProbe, start: float) -> None:

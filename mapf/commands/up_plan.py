@@ -17,6 +17,7 @@ from mapf.commands.train_cmd import apply_overrides, check_device
 from mapf.learn.presets import TrainConfig, get_preset
 from mapf.wire.keys import AGENT_WORKER, ENV_WORKER, REPLAY, TARGET_AVERAGER, Keys, sanitize_id
 from mapf.wire.session import SERVICE_RUNTIME
+from mapf.wire.settings import DEFAULT_ROUTER
 
 TEAM = "0"
 PEER_LISTEN = "tcp/127.0.0.1:0"  # each peer service's own endpoint: any free loopback port
@@ -30,20 +31,20 @@ class Plan:
     cfg: TrainConfig
     out: Path
     keys: Keys
-    listen: str
+    listen: str | None  # the embedded router's endpoint; None: joining one (`--connect`)
     connect: str
     device: str
     services: list[ServiceSpec]
     resume: bool = False  # continuing the run in `out` (`--resume`)
 
 
-def connect_endpoint(listen: str) -> str:
+def connect_endpoint(listen: str, flag: str = "--listen") -> str:
     """Where local clients reach a router listening on `listen` (a wildcard host → loopback)."""
     m = _ENDPOINT.match(listen)
     if m is None:
-        raise ValueError(f"--listen {listen!r}: expected an endpoint like tcp/127.0.0.1:7447")
+        raise ValueError(f"{flag} {listen!r}: expected an endpoint like tcp/127.0.0.1:7447")
     if int(m["port"]) == 0:
-        raise ValueError("--listen: give a port (0 would leave the services no way to find it)")
+        raise ValueError(f"{flag}: give a port (0 would leave the services no way to find it)")
     host = "127.0.0.1" if m["host"] in ("0.0.0.0", "[::]", "::") else m["host"]
     return f"{m['proto']}/{host}:{m['port']}"
 
@@ -101,7 +102,7 @@ def make_plan(args: argparse.Namespace) -> Plan:
         raise ValueError(f"--minutes must be positive, got {args.minutes}")
     base, cfg, out, saved = run_config(args)
     keys = Keys((args.run or sanitize_id(out.resolve().name)) if saved is None else saved.run)
-    connect = connect_endpoint(args.listen)
+    listen, connect = router_endpoints(args.listen, args.connect)
     # Only what differs from the named preset travels, as MAPF_PRESET_OVERRIDES.
     full, named = cfg.model_dump(mode="json"), base.model_dump(mode="json")
     overrides = {k: v for k, v in full.items() if named[k] != v}
@@ -138,8 +139,19 @@ def make_plan(args: argparse.Namespace) -> Plan:
         up_resume.check_fresh(out)
     else:
         up_resume.check_same_services(out, saved.services, {s.id: s.service for s in services})
-    return Plan(cfg, out, keys, args.listen, connect, args.device, services,
+    return Plan(cfg, out, keys, listen, connect, args.device, services,
                 resume=saved is not None)
+
+
+def router_endpoints(listen: str | None, connect: str | None) -> tuple[str | None, str]:
+    """(where our own router listens, or None to join one; where the services connect)."""
+    if connect is None:
+        listen = listen or DEFAULT_ROUTER
+        return listen, connect_endpoint(listen)
+    if listen is not None:
+        raise ValueError(f"--connect {connect} joins a router, --listen {listen} starts one: "
+                         "give one of them")
+    return None, connect_endpoint(connect, "--connect")
 
 
 def run_config(

@@ -252,3 +252,13 @@ def test_a_taken_port_is_a_clear_error(tmp_path: Path) -> None:
     assert done.returncode == 2
     assert endpoint in done.stderr and "already in use" in done.stderr
     assert not (tmp_path / "run").exists()  # nothing was started
+
+
+@pytest.mark.slow
+def test_connect_to_no_router_is_a_clear_error(tmp_path: Path) -> None:
+    endpoint = free_tcp_endpoint()  # nothing listens there
+    done = mapf("up", "--preset", "tiny", "--out", str(tmp_path / "run"), "--connect", endpoint,
+                timeout=90)
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert f"--connect {endpoint}: no zenoh router answered there" in done.stderr
+    assert not (tmp_path / "run").exists()  # nothing was started

@@ -103,3 +103,31 @@ def test_bad_arguments_are_refused_before_anything_starts(
     args = build_parser().parse_args(["up", "--preset", "tiny", "--out", str(tmp_path), *argv])
     with pytest.raises(ValueError, match=message):
         make_plan(args)
+
+
+def test_connect_joins_a_router_instead_of_starting_one(tmp_path: Path) -> None:
+    from mapf.cli import build_parser
+    from mapf.commands.up_plan import make_plan
+
+    args = build_parser().parse_args(
+        ["up", "--preset", "tiny", "--connect", "tcp/0.0.0.0:7600", "--out", str(tmp_path)])
+    plan = make_plan(args)
+    assert plan.listen is None and plan.connect == "tcp/127.0.0.1:7600"
+    assert {s.env["MAPF_ZENOH__CONNECT"] for s in plan.services} == {"tcp/127.0.0.1:7600"}
+    default = make_plan(build_parser().parse_args(["up", "--preset", "tiny", "--out",
+                                                   str(tmp_path)]))
+    assert default.listen == "tcp/127.0.0.1:7447" and default.connect == "tcp/127.0.0.1:7447"
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--connect", "tcp/127.0.0.1:7600", "--listen", "tcp/127.0.0.1:7601"], "give one of them"),
+    (["--connect", "7600"], "--connect '7600': expected an endpoint"),
+    (["--connect", "tcp/127.0.0.1:0"], "--connect: give a port"),
+])
+def test_bad_connect_arguments_are_refused(argv: list[str], message: str, tmp_path: Path) -> None:
+    from mapf.cli import build_parser
+    from mapf.commands.up_plan import make_plan
+
+    args = build_parser().parse_args(["up", "--preset", "tiny", "--out", str(tmp_path), *argv])
+    with pytest.raises(ValueError, match=message):
+        make_plan(args)
