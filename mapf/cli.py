@@ -15,6 +15,7 @@ from mapf.commands import (
     suite_cmd,
     train_cmd,
     up_cmd,
+    view_cmd,
 )
 
 
@@ -29,6 +30,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench_cmd.add_parser(sub)
     router_cmd.add_parser(sub)
     chaos_cmd.add_parser(sub)
+    view_cmd.add_parser(sub)
     return parser
 
 

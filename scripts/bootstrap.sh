@@ -9,3 +9,12 @@ if [ ! -x .venv/bin/python ] || [ ! -f .venv/.mapf-installed ] || [ pyproject.to
   .venv/bin/python -m pip install -q -e ".[test]"
   touch .venv/.mapf-installed
 fi
+# The live view's browser test drives Debian's chromium (Playwright's own download cannot work
+# here); install it when missing and we may, else that one test skips and says why.
+if ! command -v chromium >/dev/null 2>&1 && [ "$(id -u)" -eq 0 ] && command -v apt-get >/dev/null; then
+  apt-get install -y -q --no-install-recommends chromium >/dev/null 2>&1 || {
+    apt-get update -q >/dev/null 2>&1 || true
+    apt-get install -y -q --no-install-recommends chromium >/dev/null 2>&1 ||
+      echo "bootstrap: could not install chromium; the browser test will skip" >&2
+  }
+fi

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from mapf.commands import zero_shot
+from mapf.commands import up_view, zero_shot
 from mapf.commands.argtypes import non_negative_int, positive_float, positive_int
 from mapf.commands.restarts import RestartPolicy
 from mapf.wire.settings import DEFAULT_ROUTER
@@ -54,6 +54,7 @@ def add_arguments(p: Any) -> None:
                         f"many times within {RestartPolicy.window_s:.0f}s (default "
                         f"{RestartPolicy.max_restarts})")
     zero_shot.add_argument(p)
+    up_view.add_argument(p)
 
 
 def restart_policy(args: argparse.Namespace) -> RestartPolicy:

@@ -13,7 +13,7 @@ from typing import Any
 
 import zenoh
 
-from mapf.commands import up_args, up_resume
+from mapf.commands import up_args, up_resume, up_view
 from mapf.commands.final_eval import final_evaluation
 from mapf.commands.launcher import STOP_WAIT_S, Child, Launcher
 from mapf.commands.monitor import Monitor
@@ -73,16 +73,18 @@ class Stopper:
 
 def run(args: argparse.Namespace) -> int:
     plan, policy = make_plan(args), up_args.restart_policy(args)
+    up_view.check(args.view)
     stopper = Stopper()
     try:
-        return up(plan, args.no_eval, args.minutes, stopper, args.zero_shot_every, policy)
+        return up(plan, args.no_eval, args.minutes, stopper, args.zero_shot_every, policy,
+                  view=args.view)
     finally:
         stopper.restore()
 
 
 def up(
     plan: Plan, no_eval: bool, minutes: float | None, stopper: Stopper, zero_shot_every: float,
-    policy: RestartPolicy | None = None,
+    policy: RestartPolicy | None = None, view: str | None = None,
 ) -> int:
     """Start, supervise, stop (always, in reverse order of starting), then evaluate."""
     with ExitStack() as stack:
@@ -96,6 +98,8 @@ def up(
             "services": {s.id: s.service for s in plan.services},
         })
         stack.callback(run_dir.close)
+        if view is not None:  # stopped last, after the services: the page shows them going
+            stack.callback(up_view.start_view(view, run_dir.path, plan.connect, plan.keys.run))
         monitor = Monitor(session, plan.keys, TEAM, run_dir, plan.cfg)
         stack.callback(monitor.close)
         if plan.resume:

@@ -9,6 +9,7 @@ from mapf.wire.arrays import crc32
 from mapf.wire.messages import (
     ActMsg,
     CtlMsg,
+    FrameMsg,
     Message,
     MetricsMsg,
     ObsMsg,
@@ -98,5 +99,10 @@ def examples(n: int = 4) -> dict[str, Message]:
                    counters={"steps": 10, "fps": 12.5},
                    episode_result={"completion": 0.9, "success": True, "pattern": "X"}),
         CtlMsg(**HEADER, verb="checkpoint", reason="operator"),
+        FrameMsg(**HEADER, env="env-1", team="0", episode=3, step=7, global_step=1234,
+                 epsilon=0.25, completion=0.5, height=4, width=5,
+                 goals=np.packbits(np.arange(20) % 3 == 0), covered=np.packbits(np.zeros(20, bool)),
+                 obstacles=np.packbits(np.zeros(20, bool)), agents=np.arange(0, 18, 2),
+                 committed=np.packbits(np.arange(9) % 4 == 0)),
     ]
     return {m.KIND: m for m in msgs}

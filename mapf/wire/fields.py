@@ -33,6 +33,7 @@ Name = Annotated[str, Field(min_length=1, max_length=256)]
 Scalar = int | float | str | bool | None
 
 I64 = Annotated[np.ndarray, ArraySpec(("int64",), 1)]
+U8 = Annotated[np.ndarray, ArraySpec(("uint8",), 1)]
 F32 = Annotated[np.ndarray, ArraySpec(("float32",), 1)]
 F32x2 = Annotated[np.ndarray, ArraySpec(("float32",), 2)]
 U8x2 = Annotated[np.ndarray, ArraySpec(("uint8",), 2)]

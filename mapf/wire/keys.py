@@ -62,7 +62,7 @@ def sanitize_id(value: str, fill: str = "-") -> str:
 class ParsedKey:
     """A concrete key split into its role and ids (see `Keys.parse`)."""
 
-    kind: str  # obs | act | replay_insert | replay_sample | replay_info | weights | target | ...
+    kind: str  # obs | act | frame | replay_insert | replay_sample | replay_info | weights | ...
     env: str | None = None
     worker: str | None = None
     team: str | None = None
@@ -95,6 +95,10 @@ class Keys:
     def act(self, env: str, worker: str) -> str:
         """agent worker → env: the actions for one step."""
         return self._k("env", check_id(env, "env"), "act", check_id(worker, "worker"))
+
+    def frame(self, env: str) -> str:
+        """env → viewers: a compact frame of the grid, only while someone subscribes."""
+        return self._k("env", check_id(env, "env"), "frame")
 
     def replay_insert(self, team: str) -> str:
         return self._k("replay", check_id(team, "team"), "insert")
@@ -137,6 +141,10 @@ class Keys:
     def act_for_env(self, env: str) -> str:
         """An env worker's actions from every agent worker."""
         return self._k("env", check_id(env, "env"), "act", "*")
+
+    def all_frames(self) -> str:
+        """Every env worker's frames (the live view)."""
+        return self._k("env", "*", "frame")
 
     def team_weights(self, team: str) -> str:
         """Every worker's weights of one team (the averager)."""
@@ -183,6 +191,8 @@ def parse_tail(p: list[str]) -> ParsedKey | None:
             return ParsedKey("obs", env=env, worker=worker)
         case ["env", env, "act", worker]:
             return ParsedKey("act", env=env, worker=worker)
+        case ["env", env, "frame"]:
+            return ParsedKey("frame", env=env)
         case ["replay", team, ("insert" | "sample" | "info") as what]:
             return ParsedKey(f"replay_{what}", team=team)
         case ["weights", team, worker]:

@@ -11,6 +11,7 @@ from mapf.wire.arrays import crc32
 from mapf.wire.fields import (
     F32,
     I64,
+    U8,
     Actions,
     Bools,
     Count,
@@ -32,7 +33,7 @@ from mapf.wire.fields import (
 )
 
 __all__ = [
-    "MESSAGES", "ActMsg", "CtlMsg", "Message", "MetricsMsg", "ObsMsg", "PackedArrays",
+    "MESSAGES", "ActMsg", "CtlMsg", "FrameMsg", "Message", "MetricsMsg", "ObsMsg", "PackedArrays",
     "ReplayInfo", "SampleReply", "TargetMsg", "TransitionsMsg", "WeightsMsg", "WireModel",
     "WireSpec",
 ]
@@ -265,8 +266,58 @@ class CtlMsg(Message):
     reason: Text = ""
 
 
+MAX_FRAME_SIDE = 4096
+
+
+def _bits(n: int) -> int:
+    return (n + 7) // 8
+
+
+class FrameMsg(Message):
+    """env → viewers, a few times a second while one subscribes: the grid as bits.
+
+    `goals`, `covered` and `obstacles` are `np.packbits` of the row-major (height, width)
+    masks; `agents` the flat cell (row·width + col) of each body, `committed` their packed
+    flags. 150×150 with 550 agents is ~11 kB.
+    """
+
+    KIND: ClassVar[str] = "frame"
+    MAX_BYTES: ClassVar[int] = 16 * MiB
+
+    env: Id
+    team: Id
+    episode: Count
+    step: Count
+    global_step: Count
+    epsilon: Annotated[float, Field(ge=0.0, le=1.0)]
+    completion: Annotated[float, Field(ge=0.0, le=1.0)]
+    height: Annotated[int, Field(ge=1, le=MAX_FRAME_SIDE)]
+    width: Annotated[int, Field(ge=1, le=MAX_FRAME_SIDE)]
+    goals: U8
+    covered: U8
+    obstacles: U8
+    agents: I64
+    committed: U8
+
+    @model_validator(mode="after")
+    def _shapes(self) -> FrameMsg:
+        cells = self.height * self.width
+        for name in ("goals", "covered", "obstacles"):
+            if getattr(self, name).shape[0] != _bits(cells):
+                raise ValueError(f"frame: {name} must be {_bits(cells)} bytes for "
+                                 f"{self.height}x{self.width}")
+        n = int(self.agents.shape[0])
+        if n > cells:
+            raise ValueError(f"frame: {n} agents on {cells} cells")
+        if n and not (int(self.agents.min()) >= 0 and int(self.agents.max()) < cells):
+            raise ValueError("frame: agent cells must lie in [0, height·width)")
+        if self.committed.shape[0] != _bits(n):
+            raise ValueError(f"frame: committed must be {_bits(n)} bytes for {n} agents")
+        return self
+
+
 MESSAGES: dict[str, type[Message]] = {
     m.KIND: m
     for m in (ObsMsg, ActMsg, TransitionsMsg, SampleReply, ReplayInfo, WeightsMsg, TargetMsg,
-              MetricsMsg, CtlMsg)
+              MetricsMsg, CtlMsg, FrameMsg)
 }

@@ -17,6 +17,7 @@ from mapf.world.grid import GridWorld
 from services.common import Shell
 from services.counters import Latencies
 from services.env_worker.exchange import Exchange, StepObs
+from services.env_worker.frames import FrameSender
 from services.env_worker.settings import EnvSettings
 from services.env_worker.workers import WorkerDirectory, assign_bodies
 
@@ -39,6 +40,7 @@ class EnvWorker:
         self.exchange = Exchange(
             shell, self.env_id, acts, self.directory, s.action_deadline_s, s.resend_after_s
         )
+        self.frames = FrameSender(shell, self.env_id, s.team, s.frame_hz)
         self.episode = 0
         self.global_step = 0
         self.state_path = None if s.state_dir is None else env_state_path(s.state_dir, self.env_id)
@@ -155,6 +157,8 @@ class EnvWorker:
             self.global_step += 1
             self.shell.counters.inc("env_steps")
             self.step_latency.add(time.monotonic() - t0)
+            # After the timed step: a frame (when due and watched) is never part of it.
+            self.frames.maybe_send(self.world, self.episode, self.global_step, eps)
             # Covering every goal ends all futures (terminal); only the step limit bootstraps.
             terminal = result.committed | (result.done and not result.truncated)
             obs, rewards, reported = result.obs, result.rewards, active
@@ -172,7 +176,8 @@ class EnvWorker:
         self.boundary = self._rng_states()
         completion = self.world.completion()
         return {
-            "env": self.env_id, "episode": self.episode, "global_step": self.global_step,
+            "env": self.env_id, "team": self.s.team, "episode": self.episode,
+            "global_step": self.global_step,
             "epsilon": eps, "size": self.world.height, "agents": n, "steps": self.world.t,
             "completion": completion, "success": completion >= 0.85,
             "reward_per_agent": total_reward / max(n, 1), "collisions": collisions,

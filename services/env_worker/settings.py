@@ -19,5 +19,7 @@ class EnvSettings(PresetSettings):
     seed: int | None = None  # default: preset seed + crc32(env id)
     worker_query_timeout_s: float = Field(1.0, gt=0)
     act_queue: int = Field(1024, ge=1)
+    # Live-view frames per second, sent only while a viewer subscribes; 0: never.
+    frame_hz: float = Field(4.0, ge=0, le=60)
     # Episode, global step and rngs, written at each episode end: a restart continues them.
     state_dir: StateDir = None

@@ -1,0 +1,1 @@
+"""`mapf view`: a local web page showing a training run live (issue 20)."""
