@@ -47,7 +47,7 @@ COPY mapf/ mapf/
 COPY services/ services/
 RUN set -eu; \
     if [ -n "${BUILD_CA}" ]; then export PIP_CERT="/local/${BUILD_CA}"; fi; \
-    pip install . ; \
+    pip install ".[view]" ; \
     python -c "import torch, zenoh, mapf.cli, services.common; print('torch', torch.__version__)"
 
 # ---- runtime: the virtualenv only, no source tree, a non-root user -------------------------

@@ -44,3 +44,5 @@ services:
     build: *local-build
   recorder:
     build: *local-build
+  view:
+    build: *local-build

@@ -162,6 +162,21 @@ services:
     volumes:
       - runs:/data/runs
 
+  view:
+    # The live web page (`mapf view`, docs/usage.md) of this run, on this host only:
+    # http://127.0.0.1:${VIEW_PORT:-8765}/. Read-only: it subscribes and watches, and the env
+    # worker sends grid frames only while a page is open. Behind the secure router give it
+    # the monitor role (MAPF_ZENOH__CONFIG_FILE=/etc/zenoh/mapf/client.monitor.json5).
+    <<: *mapf-service
+    command: ["mapf", "view"]
+    environment:
+      <<: *mapf-env
+      # All interfaces inside the container, so the port below reaches it; the host
+      # publishes it on loopback only.
+      MAPF_VIEW_LISTEN: 0.0.0.0:8765
+    ports:
+      - "127.0.0.1:${VIEW_PORT:-8765}:8765"
+
 volumes:
   checkpoints:
   runs:

@@ -88,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
         except SessionError as e:
             print(f"mapf view: no zenoh router reachable: {e}", file=sys.stderr)
             return 3
-        live = LiveSource(session, state, s.run)
+        live = LiveSource(session, state, s.run, episodes=files is None)
     try:
         app = create_app(Hub(state, live, files))
         what = [f"run dir {s.view_run_dir}"] if files else []

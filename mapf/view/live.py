@@ -28,9 +28,14 @@ class LiveSource:
     `watch(True)`: an env worker sends frames only while it matches some subscriber.
     """
 
-    def __init__(self, session: zenoh.Session, state: ViewState, run: str | None) -> None:
+    def __init__(
+        self, session: zenoh.Session, state: ViewState, run: str | None, episodes: bool = True
+    ) -> None:
         self.session, self.state = session, state
         self.run = run
+        # False when a run directory is shown too: its metrics.jsonl holds the same episodes
+        # (on `mapf up`'s clock) and the zero-shot probes; one source per curve.
+        self.episodes = episodes
         self.rejections = Rejections(log)
         self.seqs = SeqTracker()
         pattern = f"{ROOT}/{run or '*'}"
@@ -77,7 +82,7 @@ class LiveSource:
                 continue
             self.seqs.observe(msg.producer, msg.epoch, msg.seq, r.key)
             self.state.on_counters(msg.service, msg.id, msg.counters)
-            if msg.episode_result is not None:
+            if msg.episode_result is not None and self.episodes:
                 self.state.on_episode(msg.episode_result)
         if self.frames is not None:
             newest: dict[str, FrameMsg] = {}

@@ -43,7 +43,9 @@ def test_compose_services(rendered: list[Rendered]) -> None:
         if r.file == COMPOSE:
             assert set(r.services) == {
                 "router", "replay", "target_averager", "env_worker", "agent_worker", "recorder",
+                "view",
             }, r.name
+            assert r.services["view"]["command"][:2] == ["mapf", "view"], r.name
             for name in ("replay", "target_averager", "env_worker", "agent_worker"):
                 dep = r.services[name]["depends_on"]
                 assert dep == {"router": {"condition": "service_healthy"}}, (r.name, name)

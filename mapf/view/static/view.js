@@ -54,6 +54,7 @@ function drawGrid() {
 
 function fmt(v) {
   if (v === null || v === undefined) return "–";
+  if (Number.isInteger(v)) return String(v);
   const a = Math.abs(v);
   return a >= 1000 ? v.toFixed(0) : a >= 10 ? v.toFixed(1) : v.toFixed(a >= 1 ? 2 : 3);
 }
@@ -148,7 +149,7 @@ function drawServices(rows) {
     tr.dataset.service = r.service;
     tr.dataset.serviceId = r.id;
     tr.dataset.alive = String(r.alive);
-    const cells = [r.service, r.id, `${r.alive ? "up" : "gone"} ${fmt(r.for_s)} s`,
+    const cells = [r.service, r.id, `${r.alive ? "up" : "gone"} ${r.for_s.toFixed(1)} s`,
       r.version ?? "–", r.main_name ? `${r.main_name} ${fmt(r.main)}` : "–",
       r.drops, r.rejected, r.seq_gaps];
     cells.forEach((c, i) => {
