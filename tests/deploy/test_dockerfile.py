@@ -30,7 +30,8 @@ def test_dockerfile_torch_before_project() -> None:
     torch_at = next(i for i, a in enumerate(runs) if "torch==" in a)
     assert '--index-url "${TORCH_INDEX_URL}"' in runs[torch_at]
     assert '"torch==${TORCH_VERSION}"' in runs[torch_at]
-    project_at = next(i for i, a in enumerate(runs) if re.search(r'pip install "?\.(\[\w+\])?"?(\s|$)', a))
+    project = re.compile(r'pip install "?\.(\[\w+\])?"?(\s|$)')  # the project, extras or not
+    project_at = next(i for i, a in enumerate(runs) if project.search(a))
     assert torch_at < project_at
     assert not any("-e ." in a or "--editable" in a for a in runs)
 
