@@ -52,6 +52,15 @@ def add_parser(sub: Any) -> None:
                    help="torch threads of the in-process baseline (both cores)")
     e.set_defaults(func=run_e2e)
 
+    v = which.add_parser("view", help="env-steps/s of one `mapf up` with a live-view page "
+                                      "attached vs none (alternating windows)")
+    v.add_argument("--preset", default="tiny")
+    v.add_argument("--window-s", type=positive_float, default=20.0, help="length of one window")
+    v.add_argument("--pairs", type=positive_int, default=5, help="(no viewer, viewer) pairs")
+    v.add_argument("--warmup-s", type=positive_float, default=30.0,
+                   help="seconds of training before the first window")
+    v.set_defaults(func=run_view)
+
 
 def _positive(args: argparse.Namespace, *names: str) -> None:
     for n in names:
@@ -97,4 +106,13 @@ def run_e2e(args: argparse.Namespace) -> int:
     get_preset(args.preset)
     print(json.dumps(run(args.preset, args.minutes, args.repeats, args.local_threads,
                          args.agent_workers, args.agent_threads)))
+    return 0
+
+
+def run_view(args: argparse.Namespace) -> int:
+    from mapf.bench.view import run
+    from mapf.learn.presets import get_preset
+
+    get_preset(args.preset)
+    print(json.dumps(run(args.preset, args.window_s, args.pairs, args.warmup_s)))
     return 0
