@@ -258,6 +258,16 @@ def undeclare_all(*objs: Any) -> None:
 MATCH_SETTLE_S = 0.5
 
 
+def matching(pub: zenoh.Publisher) -> bool:
+    """Whether some subscriber matches `pub` now.
+
+    zenoh-python 1.10 returns a MatchingStatus (its stub says bool); the object itself is
+    always truthy, so only its `.matching` says anything.
+    """
+    status: Any = pub.matching_status
+    return bool(getattr(status, "matching", status))
+
+
 def wait_matching(pub: zenoh.Publisher, timeout_s: float, settle_s: float = MATCH_SETTLE_S
                   ) -> bool:
     """Wait until some subscriber matches `pub`: puts sent before that reach nobody.
@@ -267,7 +277,7 @@ def wait_matching(pub: zenoh.Publisher, timeout_s: float, settle_s: float = MATC
     cores, with the router and both clients in one process; none of 20 with 0.5 s).
     """
     deadline = time.monotonic() + timeout_s
-    while not pub.matching_status:
+    while not matching(pub):
         if time.monotonic() >= deadline:
             return False
         time.sleep(0.01)

@@ -3,24 +3,14 @@
 from __future__ import annotations
 
 import time
-from typing import Any
 
 import zenoh
 
 from mapf.wire.codec import encode
 from mapf.wire.frames import world_frame
+from mapf.wire.pubsub import matching
 from mapf.world.grid import GridWorld
 from services.common import Shell
-
-
-def matching(pub: zenoh.Publisher) -> bool:
-    """Whether some subscriber matches `pub` now.
-
-    zenoh-python 1.10 returns a MatchingStatus (its stub says bool); the object itself is
-    always truthy, so only its `.matching` says anything.
-    """
-    status: Any = pub.matching_status
-    return bool(getattr(status, "matching", status))
 
 
 class FrameSender:
