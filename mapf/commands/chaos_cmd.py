@@ -55,6 +55,9 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--baseline", action="store_true",
                    help="then an undisturbed `mapf up` of the same length, seed and preset in "
                         "OUT/baseline, and the difference in held-out completion")
+    p.add_argument("--side-by-side", action="store_true",
+                   help="with --baseline: run it at the same time as the chaos run, so both "
+                        "share the machine alike (the fair comparison on shared cores)")
     p.add_argument("--tolerance", type=positive_float, default=0.05,
                    help="with --baseline: exit 1 if |Δ held-out completion| exceeds it")
     p.set_defaults(func=run)
@@ -63,6 +66,8 @@ def add_parser(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     # Everything checked before anything starts: a bad preset or --set, as `mapf up` would.
     apply_overrides(get_preset(args.preset), args.set, seed=args.seed)
+    if args.side_by_side and not args.baseline:
+        raise ValueError("--side-by-side runs the baseline beside the chaos run: add --baseline")
     schedule = make_schedule(args.seed, args.faults, args.minutes, args.agent_workers,
                              margin_s=args.margin_s, gap_s=args.gap_s)
     out = Path(args.out or Path("runs") / f"{args.preset}-chaos-{time.strftime('%Y%m%d-%H%M%S')}")
@@ -79,6 +84,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"mapf chaos: {len(schedule)} faults planned in {out / CHAOS_LOG}: " + ", ".join(
         f"{f.at_s:.0f}s {f.target}" for f in schedule), flush=True)
     stopper = Stopper()
+    beside = start_baseline(out / "baseline", common) if args.baseline and args.side_by_side \
+        else None
     try:
         chaos = Chaos(out, schedule, RouterProc(endpoint, out / "logs" / "router.log"),
                       args.router_down_s, stopper)
@@ -87,10 +94,14 @@ def run(args: argparse.Namespace) -> int:
                              *common], args.minutes)
         report = chaos_report.summary(out, chaos.events, up_exit=up_exit,
                                       at_last_fault=chaos.at_last_fault, settings=settings)
-        if args.baseline and up_exit == 0 and stopper.reason is None:
+        if beside is not None:
+            report["baseline"] = baseline(out / "baseline", common, stopper, beside)
+        elif args.baseline and up_exit == 0 and stopper.reason is None:
             report["baseline"] = baseline(out / "baseline", common, stopper)
         verdict = judge(report, args.tolerance if args.baseline else None)
     finally:
+        if beside is not None and beside.poll() is None:  # interrupted: no orphan run
+            stop_process(beside)
         stopper.restore()
     write_json_atomic(out / CHAOS_SUMMARY, report)
     print(f"mapf chaos: {describe(report)}; summary in {out / CHAOS_SUMMARY}", flush=True)
@@ -221,11 +232,19 @@ class Chaos:
               + " ".join(f"{k}={v}" for k, v in fields.items()), flush=True)
 
 
-def baseline(out: Path, common: list[str], stopper: Stopper) -> dict[str, Any]:
-    """The same run undisturbed, by plain `mapf up` (its own router), echoed with a prefix."""
+def start_baseline(out: Path, common: list[str]) -> subprocess.Popen[bytes]:
+    """The same run undisturbed, by plain `mapf up` on its own router."""
     print(f"mapf chaos: baseline run in {out}", flush=True)
+    return start_up(["--listen", free_tcp_endpoint(), "--out", str(out), *common],
+                    out / "logs" / "mapf_up.log")
+
+
+def baseline(out: Path, common: list[str], stopper: Stopper,
+             up: subprocess.Popen[bytes] | None = None) -> dict[str, Any]:
+    """The baseline's figures once it is done (started here unless `up` runs it already),
+    its output echoed with a prefix."""
     log = Tail(out / "logs" / "mapf_up.log")
-    up = start_up(["--listen", free_tcp_endpoint(), "--out", str(out), *common], log.path)
+    up = up or start_baseline(out, common)
     while up.poll() is None and stopper.reason is None:
         for line in log.lines():
             print(f"[baseline] {line}", flush=True)

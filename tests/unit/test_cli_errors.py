@@ -24,6 +24,7 @@ BAD_FLAGS = [
     (["suite", "runs/none", "--episodes", "0"], "--episodes"),
     (["compare", "a", "b", "--points", "0"], "--points"),
     (["bench", "world", "--agents", "0"], "--agents"),
+    (["chaos", "--preset", "tiny", "--side-by-side"], "--side-by-side"),
 ]
 
 
