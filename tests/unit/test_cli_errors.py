@@ -24,7 +24,6 @@ BAD_FLAGS = [
     (["suite", "runs/none", "--episodes", "0"], "--episodes"),
     (["compare", "a", "b", "--points", "0"], "--points"),
     (["bench", "world", "--agents", "0"], "--agents"),
-    (["chaos", "--preset", "tiny", "--side-by-side"], "--side-by-side"),
 ]
 
 
@@ -58,3 +57,8 @@ def test_baseline_without_run_dir_names_what_is_missing(
     assert main(["eval", "--policy", "greedy", "--size", "3"]) == 2
     err = capsys.readouterr().err
     assert "needs --k" in err and "--size and" not in err
+
+
+def test_chaos_side_by_side_needs_a_baseline(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["chaos", "--preset", "tiny", "--side-by-side"]) == 2
+    assert "--side-by-side" in capsys.readouterr().err
