@@ -27,7 +27,7 @@ def _key_for(keys: Keys, kind: str) -> str:
         "transitions": keys.replay_insert("0"), "sample_reply": keys.replay_sample("0"),
         "replay_info": keys.replay_info("0"), "weights": keys.weights("0", "w1"),
         "target": keys.target("0"), "metrics": keys.metrics("env_worker", "e1"),
-        "ctl": keys.ctl("checkpoint"),
+        "ctl": keys.ctl("checkpoint"), "frame": keys.frame("e1"),
     }[kind]
 
 
