@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
+from mapf.atomic import write_atomic
 from mapf.learn.presets import TrainConfig
 
 SETTINGS = "settings.json"
@@ -32,16 +31,7 @@ TB_NAMES = {
 
 def write_json_atomic(path: Path, data: Any) -> None:
     """JSON through a unique temp file, fsync and a rename: a crash never leaves half a file."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(data, fh, indent=2, sort_keys=True)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_atomic(path, lambda fh: json.dump(data, fh, indent=2, sort_keys=True), binary=False)
 
 
 def load_settings(run_dir: Path) -> TrainConfig:

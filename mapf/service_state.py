@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from mapf.atomic import write_atomic
 from mapf.rundir import write_json_atomic
 
 # Where `mapf up` keeps them: beside the replay's checkpoint (RUN/checkpoint/replay).
@@ -42,16 +41,7 @@ def save_torch_atomic(path: Path, obj: Any) -> None:
     import torch  # here: the env worker uses this module without torch
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            torch.save(obj, fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_atomic(path, lambda fh: torch.save(obj, fh))
 
 
 def load_torch(path: Path) -> dict[str, Any]:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -12,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from mapf.atomic import write_atomic
 from mapf.learn.inputs import pack_spatial, packed_nbytes, unpack_spatial
 from mapf.learn.rate_limit import SampleToInsertRatio
 
@@ -243,27 +243,8 @@ class ReplayTable:
             "limiter": None if self.limiter is None else self.limiter.to_dict(),
         }
         arrays = {name: self._data[name][: self.size] for name in _ARRAYS}
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                savez: Any = np.savez  # numpy's stubs mistype **arrays as allow_pickle
-                savez(fh, meta=np.array(json.dumps(meta)), **arrays)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        try:  # make the rename itself durable
-            dfd = os.open(path.parent, os.O_RDONLY)
-        except OSError:
-            return
-        try:
-            os.fsync(dfd)
-        except OSError:
-            pass
-        finally:
-            os.close(dfd)
+        savez: Any = np.savez  # numpy's stubs mistype **arrays as allow_pickle
+        write_atomic(path, lambda fh: savez(fh, meta=np.array(json.dumps(meta)), **arrays))
 
     @classmethod
     def load(
