@@ -107,13 +107,18 @@ def run(preset: str, window_s: float, pairs: int, warmup_s: float) -> dict[str, 
             up.terminate()
             up.wait(60)
     off, on = statistics.median(rates["off"]), statistics.median(rates["on"])
-    pair = [r / ((a + b) / 2) for r, a, b in zip(rates["on"], rates["off"], rates["off"][1:],
-                                                  strict=False)]
+    # A viewer window that carried no frame measured nothing (the page never got its
+    # subscription through): it is reported, not counted.
+    pair = [r / ((a + b) / 2) for r, a, b, f in zip(rates["on"], rates["off"], rates["off"][1:],
+                                                     frames["on"], strict=False) if f > 0]
+    if not pair:
+        raise RuntimeError("no viewer window carried a frame: the page never saw the grid")
     return {"bench": "view", "preset": preset, "window_s": window_s, "pairs": pairs,
             "env_steps_per_s_no_viewer": round(off, 1), "env_steps_per_s_viewer": round(on, 1),
             "ratio": round(statistics.median(pair), 4), "pair_ratios": [round(p, 3) for p in pair],
             "windows": {k: [round(r, 1) for r in v] for k, v in rates.items()},
-            "frames_sent": frames}
+            "frames_sent": frames,
+            "viewer_windows_without_frames": sum(f == 0 for f in frames["on"])}
 
 
 def _steps(session: Any, keys: Keys) -> float:
