@@ -155,6 +155,20 @@ class Launcher:
         return {c.name: c.popen.returncode for c in self.children}
 
 
+def stop_group(popen: subprocess.Popen[bytes], wait_s: float = STOP_WAIT_S) -> int | None:
+    """One child as `Launcher.stop_all` stops each: SIGTERM its group, up to `wait_s` to
+    exit, then SIGKILL the group; its return code (None if it would not die)."""
+    if popen.poll() is None:
+        _signal_group(popen, signal.SIGTERM)
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            popen.wait(wait_s)
+        if popen.poll() is None:
+            _signal_group(popen, signal.SIGKILL)
+    with contextlib.suppress(subprocess.TimeoutExpired):
+        popen.wait(5.0)
+    return popen.returncode
+
+
 def _signal_group(popen: subprocess.Popen[bytes], sig: int) -> None:
     with contextlib.suppress(ProcessLookupError, PermissionError):
         os.killpg(popen.pid, sig)  # process_group=0 made pgid == pid

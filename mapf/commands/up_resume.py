@@ -11,7 +11,7 @@ from mapf.learn.presets import TrainConfig
 from mapf.rundir import CHECKPOINT, METRICS, SETTINGS, load_settings
 from mapf.service_state import SERVICES_DIR, has_state, read_run_state
 
-REPLAY_DONE = Path("replay") / "DONE.json"  # services/replay/checkpoint.py's marker
+REPLAY_DONE = "DONE.json"  # services/replay/checkpoint.py's marker of a complete checkpoint
 
 
 def state_dir(out: Path) -> Path:
@@ -21,6 +21,11 @@ def state_dir(out: Path) -> Path:
 
 def replay_dir(out: Path) -> Path:
     return Path(out).resolve() / CHECKPOINT / "replay"
+
+
+def holds_state(run_dir: Path) -> bool:
+    """Whether a service (or the replay) of an earlier run left state in `run_dir`."""
+    return has_state(state_dir(run_dir)) or (replay_dir(run_dir) / REPLAY_DONE).is_file()
 
 
 @dataclass(frozen=True)
@@ -42,7 +47,7 @@ def load_up_run(run_dir: Path) -> SavedRun:
         hint = (" (continue `mapf train --local` runs with `mapf train --local --resume`)"
                 if data.get("runner") == "local" else "")
         raise ValueError(f"--resume {run_dir}: not a `mapf up` run{hint}")
-    if not (has_state(state_dir(run_dir)) or (Path(run_dir) / CHECKPOINT / REPLAY_DONE).is_file()):
+    if not holds_state(run_dir):
         raise ValueError(f"--resume {run_dir}: no saved state in {state_dir(run_dir)} (a run "
                          "from before `mapf up` kept any, or one that never started)")
     return SavedRun(load_settings(Path(run_dir)), str(data["run"]), dict(data["services"]))
@@ -50,7 +55,7 @@ def load_up_run(run_dir: Path) -> SavedRun:
 
 def check_fresh(out: Path) -> None:
     """A new run must not quietly continue an older one's replay, slots and θ⁻."""
-    if has_state(state_dir(out)) or (Path(out) / CHECKPOINT / REPLAY_DONE).is_file():
+    if holds_state(out):
         raise ValueError(
             f"--out {out}: holds an earlier run's saved state ({Path(out) / CHECKPOINT}); "
             f"continue it with `mapf up --resume {out}`, or choose another --out")

@@ -2,21 +2,15 @@
 
 from __future__ import annotations
 
-import contextlib
-import os
-import signal
-import subprocess
-import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from mapf.commands.launcher import spawn_owned
+from mapf.commands.launcher import spawn_owned, stop_group
 from mapf.view.settings import DEFAULT_LISTEN, check_port, split_host_port
 from mapf.wire.settings import SettingsError
 
 VIEW_LOG = "view.log"
-STOP_WAIT_S = 5.0
 
 
 def add_argument(p: Any) -> None:
@@ -35,8 +29,9 @@ def check(listen: str | None) -> None:
             raise ValueError(f"--view: {e}") from None
 
 
-def start_view(listen: str, run_dir: Path, connect: str, run: str) -> Callable[[], None]:
-    """Start `mapf view RUN_DIR --connect … --run …`; returns what stops it (SIGTERM, then KILL).
+def start_view(listen: str, run_dir: Path, connect: str, run: str) -> Callable[[], object]:
+    """Start `mapf view RUN_DIR --connect … --run …`; returns what stops it
+    (`launcher.stop_group`: SIGTERM, then SIGKILL).
 
     A child process, not a thread: the page's work never competes with the monitor's loop
     for our GIL, and it dies with us (the launcher's parent-death signal).
@@ -47,18 +42,4 @@ def start_view(listen: str, run_dir: Path, connect: str, run: str) -> Callable[[
                                      "--listen", listen], log, {})
     host, port = split_host_port(listen)
     print(f"mapf up: live view at http://{host}:{port}/ (log {log})", flush=True)
-
-    def stop() -> None:
-        if popen.poll() is None:
-            with contextlib.suppress(ProcessLookupError, PermissionError):
-                os.killpg(popen.pid, signal.SIGTERM)
-            deadline = time.monotonic() + STOP_WAIT_S
-            while popen.poll() is None and time.monotonic() < deadline:
-                time.sleep(0.05)
-            if popen.poll() is None:
-                with contextlib.suppress(ProcessLookupError, PermissionError):
-                    os.killpg(popen.pid, signal.SIGKILL)
-        with contextlib.suppress(subprocess.TimeoutExpired):
-            popen.wait(5.0)
-
-    return stop
+    return lambda: stop_group(popen)

@@ -9,7 +9,7 @@ import zenoh
 from mapf.view.state import ViewState
 from mapf.wire.codec import Rejections
 from mapf.wire.frames import frame_json
-from mapf.wire.keys import ROOT, Keys, parse_key
+from mapf.wire.keys import Keys, alive_of, metrics_of, parse_key
 from mapf.wire.liveliness import LivelinessWatcher
 from mapf.wire.messages import FrameMsg, MetricsMsg
 from mapf.wire.pubsub import BoundedSubscriber, undeclare_all
@@ -38,9 +38,8 @@ class LiveSource:
         self.episodes = episodes
         self.rejections = Rejections(log)
         self.seqs = SeqTracker()
-        pattern = f"{ROOT}/{run or '*'}"
-        self.alive = LivelinessWatcher(session, f"{pattern}/alive/*/*")
-        self.metrics = BoundedSubscriber(session, f"{pattern}/metrics/*/*", METRICS_QUEUE)
+        self.alive = LivelinessWatcher(session, alive_of(run))
+        self.metrics = BoundedSubscriber(session, metrics_of(run), METRICS_QUEUE)
         self.frames: BoundedSubscriber | None = None
         self.watching = False
         state.run = run

@@ -71,6 +71,16 @@ class ParsedKey:
     verb: str | None = None
 
 
+def alive_of(run: str | None) -> str:
+    """Every liveliness token of `run`, or of every run (None: a viewer picks one)."""
+    return Keys(run).all_alive() if run is not None else f"{ROOT}/*/alive/*/*"
+
+
+def metrics_of(run: str | None) -> str:
+    """Every metrics message of `run`, or of every run (None)."""
+    return Keys(run).all_metrics() if run is not None else f"{ROOT}/*/metrics/*/*"
+
+
 @dataclass(frozen=True)
 class Keys:
     """Keys of one run, all under `mapf/<run>/`; the only place key strings are built."""

@@ -25,10 +25,10 @@ class FrameSender:
     def __init__(self, shell: Shell, env: str, team: str, hz: float) -> None:
         self.shell, self.env, self.team = shell, env, team
         self.key = shell.keys.frame(env)
-        self.every_s = 1.0 / hz if hz > 0 else None
+        self.every_s = 1.0 / hz if hz > 0 else 0.0
         self.next_at = 0.0
-        self.pub: zenoh.Publisher | None = None
-        if self.every_s is not None:
+        self.pub: zenoh.Publisher | None = None  # None: MAPF_FRAME_HZ=0, never a frame
+        if hz > 0:
             # DATA_LOW: a frame never sits ahead of an obs/act (INTERACTIVE_HIGH) or the
             # data lane's weights; DROP: a congested link loses frames, never delays a step.
             self.pub = shell.session.declare_publisher(
@@ -40,7 +40,7 @@ class FrameSender:
 
     def maybe_send(self, world: GridWorld, episode: int, global_step: int, eps: float) -> None:
         """Send the world as a frame if one is due and some viewer subscribes."""
-        if self.pub is None or self.every_s is None:
+        if self.pub is None:
             return
         now = time.monotonic()
         if now < self.next_at:
