@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import json
+import os
 import statistics
-import sys
 import time
+from typing import Any
 
 import numpy as np
 
@@ -108,6 +108,23 @@ class NaiveWorld:
         return feats
 
 
+def _our_rate(world: GridWorld, goals: np.ndarray, positions: np.ndarray,
+              actions: np.ndarray) -> float:
+    """Agent-steps/s of one reset + len(actions) steps of `world`."""
+    world.reset(goals, positions=positions)
+    t0 = time.perf_counter()
+    for a in actions:
+        world.step(a)
+    return actions.size / (time.perf_counter() - t0)
+
+
+def pin_to_one_core() -> int:
+    """Pin this process to the last CPU it may use (both worlds then share that core)."""
+    core = max(os.sched_getaffinity(0))
+    os.sched_setaffinity(0, {core})
+    return core
+
+
 def run(
     size: int = 150,
     agents: int = 550,
@@ -117,38 +134,34 @@ def run(
     repeats: int = 5,
     baseline_steps: int = 3,
     commit_on: CommitRule = "stay",
-) -> dict[str, float | int | str | list[float]]:
-    """Step+observe throughput of GridWorld (median over `repeats` runs of `steps` random-action
-    steps) and its ratio to NaiveWorld measured over `baseline_steps` steps in the same run."""
+    against: str = "naive",
+) -> dict[str, Any]:
+    """Step+observe throughput of GridWorld on `steps` random-action steps and its `ratio` to a
+    baseline in the same run: the naive loop (`baseline_steps` steps), or MAgent2's C++
+    gridworld alternating with ours pair by pair on one pinned core (`repeats` pairs)."""
     rng = np.random.default_rng(seed)
     goals = random_goals(rng, size, agents)
-    world = GridWorld(WorldConfig(k=k, max_steps=steps + 1, commit_on=commit_on), seed=seed)
+    positions = np.stack(np.divmod(rng.choice(size * size, agents, replace=False), size), 1)
     actions = rng.integers(0, N_ACTIONS, size=(steps, agents))
-    world.reset(goals)
-    for a in actions[: min(steps, 10)]:  # warm-up: caches, allocator
-        world.step(a)
-    rates: list[float] = []
-    for _ in range(repeats):
-        world.reset(goals)
-        t0 = time.perf_counter()
-        for a in actions:
-            world.step(a)
-        rates.append(agents * steps / (time.perf_counter() - t0))
+    world = GridWorld(WorldConfig(k=k, max_steps=steps + 1, commit_on=commit_on), seed=seed)
+    head = {"size": size, "agents": agents, "k": k, "steps": steps, "commit_on": commit_on,
+            "against": against}
+    if against == "magent2":
+        return {**head, **_against_magent2(world, goals, positions, actions, repeats, seed)}
+    if against != "naive":
+        raise ValueError(f"against must be 'naive' or 'magent2', got {against!r}")
+    _our_rate(world, goals, positions, actions[:10])  # warm-up: caches, allocator
+    rates = [_our_rate(world, goals, positions, actions) for _ in range(repeats)]
     rate = statistics.median(rates)
-
-    world.reset(goals)
+    world.reset(goals, positions=positions)
     naive = NaiveWorld(goals, k, world.positions, seed)
     t0 = time.perf_counter()
     for a in actions[:baseline_steps]:
         naive.step(a)
     naive_rate = agents * baseline_steps / (time.perf_counter() - t0)
     return {
-        "size": size,
-        "agents": agents,
-        "k": k,
-        "steps": steps,
+        **head,
         "repeats": repeats,
-        "commit_on": commit_on,
         "agent_steps_per_s": rate,
         "step_ms": 1e3 * agents / rate,
         "runs_agent_steps_per_s": rates,
@@ -158,7 +171,32 @@ def run(
     }
 
 
-if __name__ == "__main__":
-    pairs = [arg.split("=", 1) for arg in sys.argv[1:]]
-    kwargs: dict = {key: (val if key == "commit_on" else int(val)) for key, val in pairs}
-    print(json.dumps(run(**kwargs), indent=1))
+def _against_magent2(world: GridWorld, goals: np.ndarray, positions: np.ndarray,
+                     actions: np.ndarray, pairs: int, seed: int) -> dict[str, Any]:
+    """`pairs` alternating runs (who goes first alternates too); ratio = median of ours/theirs."""
+    from mapf.bench.magent2_world import MAgentWorld, magent2_rate
+
+    core = pin_to_one_core()
+    theirs = MAgentWorld(goals.shape[0], world.config.k, positions, seed)
+    their_actions = actions.astype(np.int32)
+    _our_rate(world, goals, positions, actions[:10])  # warm-up both: caches, allocator
+    magent2_rate(theirs, their_actions[:10])
+    ours_rates: list[float] = []
+    their_rates: list[float] = []
+    for pair in range(pairs):
+        runs = [lambda: ours_rates.append(_our_rate(world, goals, positions, actions)),
+                lambda: their_rates.append(magent2_rate(theirs, their_actions))]
+        for measure in runs if pair % 2 == 0 else runs[::-1]:
+            measure()
+    ratios = [a / b for a, b in zip(ours_rates, their_rates, strict=True)]
+    ours, their = statistics.median(ours_rates), statistics.median(their_rates)
+    return {
+        "pairs": pairs,
+        "core": core,
+        "agent_steps_per_s": ours,
+        "step_ms": 1e3 * world.n_agents / ours,
+        "magent2_agent_steps_per_s": their,
+        "magent2_step_ms": 1e3 * world.n_agents / their,
+        "ratios": ratios,
+        "ratio": statistics.median(ratios),
+    }

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from typing import Any
 
 from mapf.commands.argtypes import non_negative_int, positive_float, positive_int
@@ -13,14 +14,30 @@ from mapf.world.grid import COMMIT_RULES
 def add_parser(sub: Any) -> None:
     p = sub.add_parser("bench", help="benchmarks (last line: one JSON object)")
     which = p.add_subparsers(dest="bench", required=True)
-    w = which.add_parser("world", help="agent-steps/s of step + observe vs a naive loop")
+    w = which.add_parser("world", help="agent-steps/s of step + observe vs a naive loop or "
+                                       "MAgent2 (--against magent2)")
     w.add_argument("--size", type=positive_int, default=150)
     w.add_argument("--agents", type=positive_int, default=550)
     w.add_argument("--k", type=positive_int, default=6)
     w.add_argument("--steps", type=positive_int, default=200)
     w.add_argument("--seed", type=non_negative_int, default=0)
     w.add_argument("--commit-on", choices=COMMIT_RULES, default="stay")
+    w.add_argument("--against", choices=("naive", "magent2"), default="naive",
+                   help="the baseline: a per-agent Python loop, or MAgent2's C++ gridworld "
+                        "alternating with ours on one pinned core (the `bench` extra)")
+    w.add_argument("--repeats", type=positive_int, default=None,
+                   help="timed runs of ours (naive; default 5) or pairs (magent2; default 7)")
     w.set_defaults(func=run_world)
+
+    lr = which.add_parser("learner", help="one update of a preset's team: samples/s, GFLOP/s vs "
+                                         "plain GEMMs of the same shapes")
+    lr.add_argument("--preset", default="small")
+    lr.add_argument("--updates", type=positive_int, default=50, help="updates per timed round")
+    lr.add_argument("--repeats", type=positive_int, default=5, help="timed rounds (median)")
+    lr.add_argument("--threads", type=positive_int, default=2, help="torch threads")
+    lr.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a preset field, as `mapf train --set`")
+    lr.set_defaults(func=run_learner)
 
     r = which.add_parser("replay", help="replay service insert/sample transitions/s over zenoh "
                                         "vs the bare table")
@@ -71,9 +88,29 @@ def _positive(args: argparse.Namespace, *names: str) -> None:
 def run_world(args: argparse.Namespace) -> int:
     from mapf.bench.world import run
 
+    repeats = args.repeats or (7 if args.against == "magent2" else 5)
+    if args.against == "magent2":
+        from mapf.bench.magent2_world import load_magent2
+
+        try:
+            load_magent2()
+        except ImportError as err:  # an optional baseline: skipped, said so, nothing measured
+            print(f"mapf bench world: skipped: {err}", file=sys.stderr)
+            print(json.dumps({"against": "magent2", "skipped": str(err)}))
+            return 0
     result = run(size=args.size, agents=args.agents, k=args.k, steps=args.steps, seed=args.seed,
-                 commit_on=args.commit_on)
+                 commit_on=args.commit_on, against=args.against, repeats=repeats)
     print(json.dumps(result))
+    return 0
+
+
+def run_learner(args: argparse.Namespace) -> int:
+    from mapf.bench.learner import run
+    from mapf.commands.train_cmd import apply_overrides
+    from mapf.learn.presets import get_preset
+
+    cfg = apply_overrides(get_preset(args.preset), args.set)
+    print(json.dumps(run(cfg, args.updates, args.repeats, args.threads)))
     return 0
 
 

@@ -52,3 +52,35 @@ def test_bench_e2e_compares_both_runners() -> None:
     assert 0 < r["update_fraction"] <= 1
     assert r["ratio"] == pytest.approx(r["env_steps_per_s"] / r["baseline_env_steps_per_s"],
                                        rel=0.01)
+
+
+def test_bench_world_against_magent2_alternates_pairs() -> None:
+    pytest.importorskip("magent2")  # the `bench` extra; the test extra installs it
+    r = bench("world", "--against", "magent2", "--size", "40", "--agents", "60", "--k", "3",
+              "--steps", "20", "--repeats", "3")
+    assert r["pairs"] == 3 and len(r["ratios"]) == 3
+    assert r["agent_steps_per_s"] > 0 and r["magent2_agent_steps_per_s"] > 0
+    assert r["ratio"] == sorted(r["ratios"])[1]  # the median pair, not a ratio of medians
+
+
+def test_bench_world_without_magent2_says_skipped() -> None:
+    code = ("import sys; sys.modules['magent2'] = None; from mapf.cli import main; "
+            "sys.exit(main(['bench', 'world', '--against', 'magent2', '--size', '20', "
+            "'--agents', '10', '--k', '2', '--steps', '5']))")
+    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert "skipped" in done.stderr and "pip install" in done.stderr
+    assert json.loads(done.stdout.strip().splitlines()[-1])["against"] == "magent2"
+
+
+def test_bench_learner_counts_the_update_flops() -> None:
+    r = bench("learner", "--preset", "tiny", "--updates", "3", "--repeats", "2", "--threads", "1")
+    s, b = r["slots"], r["batch"]
+    # Per layer: 3 forwards (online s, online s′, θ⁻ s′), a weight gradient, and an input
+    # gradient on every layer but the first; 2 FLOPs per multiply-add.
+    flops = sum(2 * s * b * i * o * (4 + (layer > 0)) for layer, (i, o) in enumerate(r["layers"]))
+    assert r["gflop_per_update"] == pytest.approx(flops / 1e9)
+    assert r["achieved_gflops"] == pytest.approx(flops / 1e9 / (r["update_ms"] / 1e3))
+    assert r["ratio"] == pytest.approx(r["achieved_gflops"] / r["same_shapes_gemm_gflops"])
+    assert r["samples_per_s"] == pytest.approx(s * b / (r["update_ms"] / 1e3))
