@@ -55,10 +55,10 @@ def _median_s(fn: Callable[[], Any], repeats: int, inner: int) -> float:
     return statistics.median(times)
 
 
-def gemm_seconds(gemms: list[Gemm], repeats: int, inner: int) -> float:
-    """Seconds for the `gemms` back to back, each as one plain torch.mm with its batch folded
-    in (into the rows of a forward pass, into the inner dimension of a weight gradient): the
-    same FLOPs in the largest single products those shapes allow, the peak to compare with."""
+def gemm_runner(gemms: list[Gemm]) -> Callable[[], None]:
+    """The `gemms` back to back, each as one plain torch.mm with its batch folded in (into the
+    rows of a forward pass, into the inner dimension of a weight gradient): the same FLOPs in
+    the largest single products those shapes allow, the peak to compare with."""
     shapes = [(m, b * k, n) if inner else (b * m, k, n) for b, m, k, n, inner in gemms]
     operands = [(torch.rand(m, k), torch.rand(k, n)) for m, k, n in shapes]
 
@@ -66,7 +66,7 @@ def gemm_seconds(gemms: list[Gemm], repeats: int, inner: int) -> float:
         for x, y in operands:
             torch.mm(x, y)
 
-    return _median_s(run, repeats, inner)
+    return run
 
 
 def square_mm_gflops(side: int = 1024) -> float:
@@ -94,8 +94,10 @@ def random_replay(cfg: TrainConfig, n: int, rng: np.random.Generator) -> ReplayT
 
 
 def run(cfg: TrainConfig, updates: int, repeats: int, threads: int) -> dict[str, Any]:
-    """Time `updates` updates (median of `repeats`), as the runner makes them: sample from the
-    replay, build the slot batch, one update; then the same GEMMs alone, same threads."""
+    """`repeats` rounds of `updates` updates as the runner makes them (sample from the replay,
+    build the slot batch, one update), each followed by a round of the same GEMMs alone, same
+    threads; `ratio` = the median over rounds of GEMM time ÷ update time (the share of the
+    GEMM peak the update reaches)."""
     torch.set_num_threads(threads)
     torch.manual_seed(cfg.seed)
     spec = net_spec(cfg)
@@ -118,12 +120,20 @@ def run(cfg: TrainConfig, updates: int, repeats: int, threads: int) -> dict[str,
     def update_only() -> None:
         team.learner.update(slot_batches[next(it) % 8])
 
-    full_s = _median_s(full, repeats, updates)
+    run_gemms = gemm_runner(update_gemms(spec, team.n_slots, cfg.batch_size))
+    full()  # warm-up
+    run_gemms()
+    # Rounds alternate (updates, then the same GEMMs alone): the host's speed drifts by 2× over
+    # minutes, so each round's ratio compares two measurements taken seconds apart.
+    full_times, gemm_times = [], []
+    for _ in range(repeats):
+        full_times.append(_median_s(full, 1, updates))
+        gemm_times.append(_median_s(run_gemms, 1, updates))
+    ratios = [g / f for g, f in zip(gemm_times, full_times, strict=True)]
+    full_s, peak_s = statistics.median(full_times), statistics.median(gemm_times)
     parts = {name: _median_s(fn, repeats, updates) for name, fn in
              (("sample", sample_only), ("to_tensors", to_tensors), ("update", update_only))}
-    gemms = update_gemms(spec, team.n_slots, cfg.batch_size)
-    flops = gemm_flops(gemms)
-    peak_s = gemm_seconds(gemms, repeats, updates)
+    flops = gemm_flops(update_gemms(spec, team.n_slots, cfg.batch_size))
     achieved, peak = flops / full_s / 1e9, flops / peak_s / 1e9
     return {
         "preset": cfg.name, "slots": team.n_slots, "batch": cfg.batch_size,
@@ -133,5 +143,6 @@ def run(cfg: TrainConfig, updates: int, repeats: int, threads: int) -> dict[str,
         "gflop_per_update": flops / 1e9, "achieved_gflops": achieved,
         "same_shapes_gemm_gflops": peak, "gemm_ms": 1e3 * peak_s,
         "square_mm_gflops": square_mm_gflops(),
-        "ratio": achieved / peak,
+        "ratios": ratios,
+        "ratio": statistics.median(ratios),
     }

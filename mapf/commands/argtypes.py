@@ -7,7 +7,7 @@ import argparse
 import math
 from collections.abc import Callable
 
-__all__ = ["non_negative_int", "positive_float", "positive_int"]
+__all__ = ["non_negative_int", "positive_float", "positive_int", "positive_int_list"]
 
 
 def _number(kind: Callable[[str], float], what: str, text: str) -> float:
@@ -42,3 +42,11 @@ def positive_float(text: str) -> float:
     if not value > 0:
         raise argparse.ArgumentTypeError(f"must be more than 0, got {text}")
     return value
+
+
+def positive_int_list(text: str) -> list[int]:
+    """Comma-separated integers ≥ 1 (grid sides), at least one."""
+    values = [positive_int(part) for part in text.split(",") if part.strip()]
+    if not values:
+        raise argparse.ArgumentTypeError(f"need at least one integer, got {text!r}")
+    return values

@@ -5,9 +5,15 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 from typing import Any
 
-from mapf.commands.argtypes import non_negative_int, positive_float, positive_int
+from mapf.commands.argtypes import (
+    non_negative_int,
+    positive_float,
+    positive_int,
+    positive_int_list,
+)
 from mapf.world.grid import COMMIT_RULES
 
 
@@ -38,6 +44,19 @@ def add_parser(sub: Any) -> None:
     lr.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a preset field, as `mapf train --set`")
     lr.set_defaults(func=run_learner)
+
+    sc = which.add_parser("scaling", help="world, acting and update time against agents and "
+                                          "grid side; train --local env-steps/s against side")
+    sc.add_argument("--preset", default="small")
+    sc.add_argument("--out", type=Path, default=Path("bench-scaling"),
+                    help="folder for scaling.json, scaling.md and scaling.png")
+    sc.add_argument("--steps", type=positive_int, default=30, help="env steps per point")
+    sc.add_argument("--runner-sides", type=positive_int_list, default=[16, 32, 48],
+                    help="training grid sides for the train --local rate")
+    sc.add_argument("--runner-seconds", type=positive_float, default=20.0)
+    sc.add_argument("--threads", type=positive_int, default=2, help="torch threads")
+    sc.add_argument("--quick", action="store_true", help="three points per sweep (for tests)")
+    sc.set_defaults(func=run_scaling)
 
     r = which.add_parser("replay", help="replay service insert/sample transitions/s over zenoh "
                                         "vs the bare table")
@@ -111,6 +130,20 @@ def run_learner(args: argparse.Namespace) -> int:
 
     cfg = apply_overrides(get_preset(args.preset), args.set)
     print(json.dumps(run(cfg, args.updates, args.repeats, args.threads)))
+    return 0
+
+
+def run_scaling(args: argparse.Namespace) -> int:
+    from mapf.bench.scaling import AGENTS, SIDES, run, write
+    from mapf.learn.presets import get_preset
+
+    sides = args.runner_sides
+    agents, grid = (AGENTS[:3], SIDES[:3]) if args.quick else (AGENTS, SIDES)
+    result = run(get_preset(args.preset), args.steps, sides, args.runner_seconds, args.threads,
+                 agents=agents, sides=grid)
+    files = write(result, args.out)
+    print(f"wrote {', '.join(str(f) for f in files)}", file=sys.stderr)
+    print(json.dumps({k: result[k] for k in ("preset", "update_ms", "slopes", "max_slope")}))
     return 0
 
 

@@ -10,7 +10,7 @@ import numpy as np
 
 from mapf.world.farview import check_scales, far_features, far_view, summed_area
 from mapf.world.moves import parse_layout, place_agents, resolve_moves
-from mapf.world.observe import ObsBuilder
+from mapf.world.observe import ObsBuilder, frame_buffer
 from mapf.world.seal import FillOrder, commit_depth
 
 N_ACTIONS = 5
@@ -116,7 +116,8 @@ class GridWorld:
         self._max_steps = config.max_steps
         self._ready = False
         # Empty state until the first reset, so the read-only views work from the start.
-        self._pos = np.zeros((0, 2), dtype=np.int64)
+        self._pos = np.zeros((0, 2), dtype=np.int64)  # (row, col) per agent, while _pos_ok
+        self._pos_ok = True
         self._teams = np.zeros(0, dtype=np.int64)
         self._committed = np.zeros(0, dtype=bool)
         self._goal_team = np.full((0, 0), -1, dtype=np.int64)
@@ -167,6 +168,7 @@ class GridWorld:
         self._teams = np.repeat(np.arange(n_teams, dtype=np.int64), counts)
         start = place_agents(blocked, n, positions, self.rng)
         self._pos = np.stack(np.divmod(start, w), axis=1).astype(np.int64)
+        self._pos_ok = True
         self._cells = (self._pos[:, 0] + pad) * wp + (self._pos[:, 1] + pad)
 
         walls = np.ones((hp, wp), dtype=bool)  # outside the grid is wall
@@ -180,6 +182,13 @@ class GridWorld:
         self._n_goals = int((goal_team >= 0).sum())
         self._team_goals = np.bincount(goal_team[goal_team >= 0], minlength=n_teams)
         self._n_covered = 0
+        # Team of each padded cell's goal while it is uncovered, else -1 (no team is -1): one
+        # gather tells whether an agent stands on an open goal of its own team.
+        self._open_team = self._goal_flat.copy()
+        # (row, col) in the grid of each padded flat cell: positions follow cells by a gather.
+        # (row, col) in the grid of each padded flat cell: positions follow the cells by a
+        # gather, made only when something asks for them (`_positions`).
+        self._cell_pos = np.stack(np.divmod(np.arange(hp * wp), wp), axis=1) - pad
         self._occ = np.full(hp * wp, -1, dtype=np.int64)
         self._occ[self._cells] = np.arange(n)
         self._claim = np.empty(hp * wp, dtype=np.int64)
@@ -195,10 +204,16 @@ class GridWorld:
         self._last_action = np.full(n, STAY, dtype=np.int64)
         self._last_reward = np.zeros(n, dtype=np.float32)
         self._rows = np.arange(n)
-        self._cur = self._frame()
-        self._prev = self._cur  # at reset frame t-1 = frame t; frames are never mutated in place
+        # Per padded cell: the row/(H-1), col/(W-1) features (a gather per step, not a division).
+        div = np.array([max(h - 1, 1), max(w - 1, 1)], dtype=np.float64)
+        self._pos_feat = (self._cell_pos / div).astype(np.float32).T.copy()  # (2, Hp·Wp)
+        self._onehot_at = np.arange(n) * n_features(self.config)  # flat index of each row
+        spatial = frame_buffer(n, self._n_channels, self._side)
+        self._obs.frames(self._cells, self._teams, spatial[:, 1])
+        spatial[:, 0] = spatial[:, 1]  # at reset frame t-1 = frame t (written after frame t)
         self._ready = True
-        return self.observe()
+        self._now = self._observation(spatial)
+        return self._now
 
     def step(self, actions: np.ndarray) -> StepResult:
         """Move every uncommitted agent at once, commit per `commit_on`, observe."""
@@ -206,33 +221,35 @@ class GridWorld:
             raise RuntimeError("call reset() before step()")
         n = self.n_agents
         act = np.asarray(actions)
-        if act.shape != (n,) or (n and not np.issubdtype(act.dtype, np.integer)):
+        if act.shape != (n,) or (n and act.dtype.kind not in "iu"):
             raise ValueError(f"actions must be int ({n},), got {act.dtype} {act.shape}")
-        if n and (act.min() < 0 or act.max() >= N_ACTIONS):
+        act = act.astype(np.int64, copy=False)
+        if n and act.view(np.uint64).max() >= N_ACTIONS:  # a negative action wraps to huge
             raise ValueError(f"actions must lie in [0, {N_ACTIONS})")
         cfg = self.config
         was = self._committed
-        act = np.where(was, STAY, act).astype(np.int64)  # committed agents never move
+        act = np.where(was, STAY, act)  # committed agents never move; a new array
         cells = self._cells
         target = cells + self._dflat[act]
         target = np.where(self._walls_flat[target], cells, target)  # walls and obstacles: stay
         moving = resolve_moves(cells, target, self._occ, self._claim, self.rng)
-        collisions = int(np.count_nonzero((act != STAY) & ~moving))
+        # Every mover chose a move (STAY is 0), so the blocked ones are the difference.
+        collisions = int(np.count_nonzero(act)) - int(np.count_nonzero(moving))
         movers = np.flatnonzero(moving)
         if movers.size:
             old, new = cells[movers], target[movers]
             self._occ[old] = -1
             self._occ[new] = movers
             cells[movers] = new
-            self._pos[movers] += ACTION_DELTAS[act[movers]]
+            self._pos_ok = False
             self._obs.move_agents(old, new, self._teams[movers])
 
         # Commit: uncommitted agents on an uncovered goal of their own team (under "stay" only
         # those that chose STAY). Two agents never share a cell, so a goal is claimed once.
-        newly = ~was & (self._goal_flat[cells] == self._teams) & ~self._covered_flat[cells]
+        newly = (self._open_team[cells] == self._teams) & ~was
         if self._stay_commits:
             newly &= act == STAY
-        rewards = np.where(was, np.float32(0), np.float32(-cfg.step_penalty)).astype(np.float32)
+        rewards = np.where(was, np.float32(0), np.float32(-cfg.step_penalty))
         fresh = np.flatnonzero(newly)
         committed = was
         if fresh.size:
@@ -240,9 +257,10 @@ class GridWorld:
             rewards[fresh] = cfg.commit_reward
             if self._fill_order is not None:  # judged on the state before this step's commits
                 due = self._fill_order.committable(self.open_goals(), ~self.blocked_for_good())
-                rows, cols = self._pos[fresh, 0], self._pos[fresh, 1]
+                rows, cols = self._positions()[fresh].T
                 rewards[fresh] -= cfg.fill_order_penalty * ~due[rows, cols]
             self._covered_flat[cells[fresh]] = True
+            self._open_team[cells[fresh]] = -1
             self._n_covered += int(fresh.size)
             if cfg.shallow_commit_penalty and self._stay_commits:
                 rewards[fresh] -= cfg.shallow_commit_penalty * self._shallow(fresh)
@@ -253,12 +271,15 @@ class GridWorld:
         self.t += 1
         self._last_action = act
         self._last_reward = rewards
-        self._prev, self._cur = self._cur, self._frame()
+        spatial = frame_buffer(n, self._n_channels, self._side)
+        self._obs.frames(cells, self._teams, spatial[:, 1])  # frame t, written in place
+        spatial[:, 0] = self._now.spatial.reshape(spatial.shape)[:, 1]  # then frame t-1
+        self._now = self._observation(spatial)
 
         finished = self._n_covered == self._n_goals or bool(committed.all())
         timeout = self.t >= self._max_steps
         return StepResult(
-            obs=self.observe(),
+            obs=self._now,
             rewards=rewards.copy(),
             committed=committed.copy(),
             newly_committed=newly,
@@ -276,25 +297,30 @@ class GridWorld:
         return (last != STAY) & own & ~self._covered_flat[beyond]
 
     # ----------------------------------------------------------------------------- observation
-    def _frame(self) -> np.ndarray:
-        return self._obs.frames(self._cells, self._teams)
-
     def observe(self) -> Observation:
-        """The current observation of every agent (committed ones too); changes no state."""
+        """The current observation of every agent (committed ones too); changes no state.
+
+        Its arrays are read-only (the world builds frame t+1 from frame t's array): a caller
+        that wants to write copies them."""
         if not self._ready:
             raise RuntimeError("call reset() before observe()")
-        n, c, v = self.n_agents, self._n_channels, self._side
-        spatial = np.empty((n, 2, c, v, v), dtype=bool)
-        spatial[:, 0] = self._prev
-        spatial[:, 1] = self._cur
+        return self._now
+
+    def _observation(self, spatial: np.ndarray) -> Observation:
+        """Wrap `spatial` (n, 2, C, V·V) with the features of the current state, read-only."""
+        n, v = self.n_agents, self._side
         feats = np.zeros((n, n_features(self.config)), dtype=np.float32)
-        feats[self._rows, self._last_action] = 1.0
+        feats.reshape(-1)[self._onehot_at + self._last_action] = 1.0  # 1-D: a fast scatter
         feats[:, 5] = self._last_reward
-        feats[:, 6] = self._pos[:, 0] / max(self.height - 1, 1)
-        feats[:, 7] = self._pos[:, 1] / max(self.width - 1, 1)
-        feats[:, 8] = self._obs.goals_in_view(self._cells, self._teams) / float(v * v)
+        feats[:, 6] = self._pos_feat[0, self._cells]  # row/(H-1), col/(W-1): 1-D gathers
+        feats[:, 7] = self._pos_feat[1, self._cells]
+        np.divide(self._obs.goals_in_view(self._cells, self._teams), float(v * v),
+                  out=feats[:, 8])
         if self.config.far_scales:
             feats[:, N_FEATURES:] = self._far_view()
+        spatial = spatial.reshape(n, 2, self._n_channels, v, v)
+        spatial.flags.writeable = False
+        feats.flags.writeable = False
         return Observation(spatial=spatial, features=feats)
 
     def _far_view(self) -> np.ndarray:
@@ -311,17 +337,25 @@ class GridWorld:
                 continue
             free = np.zeros((self.height, self.width), dtype=bool)
             movers = members & ~self._committed
-            free[self._pos[movers, 0], self._pos[movers, 1]] = True  # agents never share a cell
-            rows, cols = self._pos[members, 0], self._pos[members, 1]
+            pos = self._positions()
+            free[pos[movers, 0], pos[movers, 1]] = True  # agents never share a cell
+            rows, cols = pos[members, 0], pos[members, 1]
             out[members] = far_view(self.config.far_scales, self._far_goals[team],
                                     summed_area(free), rows, cols)
         return out
+
+    def _positions(self) -> np.ndarray:
+        """int64 (n, 2): (row, col) of every agent (rebuilt from the cells after a move)."""
+        if not self._pos_ok:
+            self._pos = self._cell_pos[self._cells]
+            self._pos_ok = True
+        return self._pos
 
     # ----------------------------------------------------------------------------- read-only state
     @property
     def positions(self) -> np.ndarray:
         """int64 (n, 2): (row, col) of every agent."""
-        return _read_only(self._pos)
+        return _read_only(self._positions())
 
     @property
     def teams(self) -> np.ndarray:
@@ -352,7 +386,8 @@ class GridWorld:
     def blocked_for_good(self) -> np.ndarray:
         """bool (H, W): cells no agent will enter again (obstacles, committed agents)."""
         blocked = self._obstacles.copy()
-        blocked[self._pos[self._committed, 0], self._pos[self._committed, 1]] = True
+        pos = self._positions()
+        blocked[pos[self._committed, 0], pos[self._committed, 1]] = True
         return blocked
 
     def open_goals(self) -> np.ndarray:

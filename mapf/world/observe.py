@@ -15,14 +15,30 @@ def channel_tables(n_teams: int) -> tuple[np.ndarray, np.ndarray]:
     return agent_ch.astype(np.int64), goal_ch.astype(np.int64)
 
 
-class ObsBuilder:
-    """Keeps one padded code map per viewing team and cuts V x V windows from it.
+# Window rows up to this many cells are copied as one 16-byte element each (numpy's fast
+# gather path); wider views fall back to an opaque V-byte element (a memmove per row).
+_WIDE = 16
+_SLACK = _WIDE  # bytes after a frame buffer that the last 16-byte row store may run into
 
-    Cell codes are bit masks whose bit c is channel c in the viewing team's own channel order, so
-    an agent's frame is one window of its team's map (V row copies) expanded bit by bit; the maps
-    are updated in place for the few cells that change per step. `cnt[t, pr, pc]` = team t's
-    uncovered goals in the window centred on padded cell (pr, pc), updated as goals get covered
-    rather than recounted per agent.
+
+def frame_buffer(n: int, n_channels: int, side: int) -> np.ndarray:
+    """bool (n, 2, C, V·V) for an observation, with `_SLACK` writable bytes after its end."""
+    size = n * 2 * n_channels * side * side
+    return np.empty(size + _SLACK, dtype=np.uint8)[:size].view(bool).reshape(
+        n, 2, n_channels, side * side)
+
+
+class ObsBuilder:
+    """Keeps one padded bool plane per channel and viewing team, and cuts V x V windows.
+
+    `planes[t, c]` is channel c in viewing team t's own channel order, so an agent's frame is
+    C windows of its team's planes, V row copies each; the planes are updated in place for the
+    few cells that change per step. A row of V ≤ 16 cells is read as one 16-byte element (4×
+    faster to gather than a V-byte one) and stored at a pitch of V bytes, each store
+    overrunning into the next row, which is stored after it: `frames` writes into
+    `frame_buffer` arrays only.
+    `cnt[t, pr, pc]` = team t's uncovered goals in the window centred on padded cell (pr, pc),
+    updated as goals get covered rather than recounted per agent.
     """
 
     def __init__(
@@ -39,28 +55,30 @@ class ObsBuilder:
         self.k = k
         self.n_teams = n_teams
         self.n_channels = 3 if n_teams == 1 else 3 + n_teams
-        self.side = 2 * k + 1
+        self.side = side = 2 * k + 1
         self.agent_ch, self.goal_ch = channel_tables(n_teams)
-        dtype = np.dtype(np.uint8 if self.n_channels <= 8 else np.uint32)
-        self.bits = [dtype.type(1 << c) for c in range(self.n_channels)]
         hp, wp = walls.shape
         self.hp, self.wp = hp, wp
-        self.code = np.zeros((n_teams, hp * wp), dtype=dtype)
-        self.code[:, walls.reshape(-1)] = 1
+        cells = hp * wp
+        # Each plane is followed by _WIDE spare cells so a 16-byte row read stays inside.
+        self._store = np.zeros((n_teams, self.n_channels, cells + _WIDE), dtype=bool)
+        self.planes = self._store[:, :, :cells]
+        self.planes[:, 0] = walls.reshape(-1)
         gflat = goal_team.reshape(-1)
-        cells = np.flatnonzero(gflat >= 0)
-        self.code[:, cells] |= (1 << self.goal_ch[:, gflat[cells]]).astype(dtype)
-        # `rows[p]` = the V window rows starting at flat cell p, each one opaque V-cell element:
-        # a gather then copies n*V short runs instead of n*V*V single cells.
-        side, isz = self.side, dtype.itemsize
+        at = np.flatnonzero(gflat >= 0)
+        views = np.arange(n_teams)[:, None]
+        self.planes[views, self.goal_ch[:, gflat[at]], at[None, :]] = True
+        wide = side <= _WIDE
+        item = np.dtype(np.complex128) if wide else np.dtype((np.void, side))
+        st = self._store.strides
+        # `_rows[t, c, p]` = the V window rows starting at flat cell p of plane (t, c).
         self._rows = np.ndarray(
-            shape=(self.code.size - (side - 1) * (wp + 1), side),
-            dtype=np.dtype((np.void, side * isz)),
-            buffer=self.code,
-            strides=(isz, wp * isz),
+            shape=(n_teams, self.n_channels, cells - (side - 1) * (wp + 1), side),
+            dtype=item, buffer=self._store, strides=(st[0], st[1], 1, wp),
         )
+        self._wide = wide
+        self._chan = np.arange(self.n_channels)[None, :]
         self._corner = k * (wp + 1)  # flat offset from a window's centre to its top-left cell
-        self._tmp = np.empty(0, dtype=dtype)
         self.cnt = self._goal_counts(goal_team)
         self._cnt_flat = self.cnt.reshape(-1)
         rows, cols = np.divmod(np.arange(side * side), side)
@@ -81,48 +99,76 @@ class ObsBuilder:
 
         return at(hi_r, hi_c) - at(lo_r, hi_c) - at(hi_r, lo_c) + at(lo_r, lo_c)
 
-    def _set(self, cells: np.ndarray, ch: np.ndarray, on: bool) -> None:
-        # ch: (T, m) channel per view; cells are distinct, so read-modify-write is safe.
+    def _set(self, cells: np.ndarray, teams: np.ndarray, table: np.ndarray, on: bool) -> None:
+        """Set (or clear) on padded flat `cells` the channel `table[view, team]` of each
+        item's team, in every view."""
+        if self.n_teams == 1:  # one view, one channel: a plain scatter
+            self.planes[0, int(table[0, 0]), cells] = on
+            return
         views = np.arange(self.n_teams)[:, None]
-        mask = (1 << ch).astype(self.code.dtype)
-        cur = self.code[views, cells[None, :]]
-        self.code[views, cells[None, :]] = (cur | mask) if on else (cur & ~mask)
+        self.planes[views, table[:, teams], cells[None, :]] = on
 
     def place_agents(self, cells: np.ndarray, teams: np.ndarray) -> None:
         """Mark agents of `teams` on padded flat `cells` (at reset)."""
-        self._set(cells, self.agent_ch[:, teams], True)
+        self._set(cells, teams, self.agent_ch, True)
 
     def move_agents(self, old: np.ndarray, new: np.ndarray, teams: np.ndarray) -> None:
         """Agents of `teams` moved from padded flat cells `old` to `new` (each set distinct)."""
-        ch = self.agent_ch[:, teams]
         # Clear before setting: a new cell may be another mover's old cell.
-        self._set(old, ch, False)
-        self._set(new, ch, True)
+        self._set(old, teams, self.agent_ch, False)
+        self._set(new, teams, self.agent_ch, True)
 
     def cover_goals(self, cells: np.ndarray, teams: np.ndarray) -> None:
         """Goals of `teams` on padded flat `cells` are now covered: hide them, update counts."""
-        self._set(cells, self.goal_ch[:, teams], False)
+        self._set(cells, teams, self.goal_ch, False)
         # The goal leaves every window that contains it: a V x V block of centres around it.
-        idx = (teams * (self.hp * self.wp) + cells - self._corner)[:, None] + self._box[None, :]
-        np.subtract.at(self._cnt_flat, idx.reshape(-1), 1)
+        idx = ((teams * (self.hp * self.wp) + cells - self._corner)[:, None]
+               + self._box[None, :]).reshape(-1)
+        if cells.size == 1:  # one box: its indices are distinct
+            self._cnt_flat[idx] -= 1
+            return
+        # Boxes may overlap: count each centre's hits over their span (ufunc.at cost 5× more).
+        lo = int(idx.min())
+        hits = np.bincount(idx - lo)
+        self._cnt_flat[lo:lo + hits.size] -= hits
 
     def mark_walls(self, cells: np.ndarray) -> None:
         """Padded flat `cells` are obstacles for good from now on, in every team's view."""
-        self.code[:, cells] |= self.bits[0]
+        self.planes[:, 0, cells] = True
 
-    def frames(self, cells: np.ndarray, teams: np.ndarray) -> np.ndarray:
-        """bool (n, C, V, V): each agent's current view (centred on padded flat `cells`)."""
-        n, side = cells.size, self.side
-        starts = teams * (self.hp * self.wp) + cells - self._corner
-        codes = self._rows[starts].view(self.code.dtype).reshape(n, side * side)
-        if self._tmp.shape != codes.shape:
-            self._tmp = np.empty_like(codes)
-        out = np.empty((n, self.n_channels, side * side), dtype=bool)
-        for c, bit in enumerate(self.bits):  # a loop over channels, vectorised over agents
-            np.bitwise_and(codes, bit, out=self._tmp)
-            np.not_equal(self._tmp, 0, out=out[:, c])
-        return out.reshape(n, self.n_channels, side, side)
+    def frames(self, cells: np.ndarray, teams: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """Each agent's current view (centred on padded flat `cells`) into `out`, bool
+        (n, C, V·V): the frame-t half of a `frame_buffer` array. Views of V ≤ 16 overrun each
+        agent's frame by up to 15 bytes, into the next agent's frame t-1 (write that after)
+        or the buffer's slack."""
+        n, side, c = cells.size, self.side, self.n_channels
+        starts = cells - self._corner
+        if self.n_teams == 1:  # one index array gathers faster than three broadcast ones
+            rows = self._rows[0][:, starts].transpose(1, 0, 2)  # (n, C, V) elements
+        else:
+            rows = self._rows[teams[:, None], self._chan, starts[:, None]]
+        if not self._wide:
+            out.reshape(n, c, side, side).view(rows.dtype).reshape(n, c, side)[...] = rows
+            return out
+        if out.strides[-1] != 1 or out.strides[-2] != side * side:
+            raise ValueError("frames writes into a frame_buffer's frame-t half only")
+        root, offset = _root(out)
+        dst = np.ndarray(shape=(n, c, side), dtype=rows.dtype, buffer=root, offset=offset,
+                         strides=(out.strides[0], side * side, side))
+        # numpy stores in increasing address order (dst's strides are all positive and
+        # descending), so every row's overrun is overwritten by a row stored after it.
+        dst[...] = rows
+        return out
 
     def goals_in_view(self, cells: np.ndarray, teams: np.ndarray) -> np.ndarray:
         """int32 (n,): own-team uncovered goals in the view centred on padded flat `cells`."""
         return self._cnt_flat[teams * (self.hp * self.wp) + cells]
+
+
+def _root(view: np.ndarray) -> tuple[np.ndarray, int]:
+    """The array owning `view`'s memory, and the byte offset of `view`'s first element in it."""
+    root = view
+    while root.base is not None:
+        root = root.base
+    start = view.__array_interface__["data"][0] - root.__array_interface__["data"][0]
+    return root, int(start)

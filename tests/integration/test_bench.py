@@ -82,5 +82,21 @@ def test_bench_learner_counts_the_update_flops() -> None:
     flops = sum(2 * s * b * i * o * (4 + (layer > 0)) for layer, (i, o) in enumerate(r["layers"]))
     assert r["gflop_per_update"] == pytest.approx(flops / 1e9)
     assert r["achieved_gflops"] == pytest.approx(flops / 1e9 / (r["update_ms"] / 1e3))
-    assert r["ratio"] == pytest.approx(r["achieved_gflops"] / r["same_shapes_gemm_gflops"])
+    assert len(r["ratios"]) == 2 and r["ratio"] == pytest.approx(sum(r["ratios"]) / 2)
+    assert 0 < r["ratio"] < 1.5  # the update cannot beat its own GEMMs by much
     assert r["samples_per_s"] == pytest.approx(s * b / (r["update_ms"] / 1e3))
+
+
+def test_bench_scaling_writes_the_table_and_plot(tmp_path: Path) -> None:
+    r = bench("scaling", "--preset", "tiny", "--quick", "--steps", "3", "--runner-sides", "10",
+              "--runner-seconds", "1", "--threads", "1", "--out", str(tmp_path))
+    full = json.loads((tmp_path / "scaling.json").read_text())
+    assert [row["agents"] for row in full["by_agents"]] == [100, 200, 400]
+    assert (tmp_path / "scaling.png").stat().st_size > 10_000
+    assert "| 150 | 400 |" in (tmp_path / "scaling.md").read_text()
+    from mapf.bench.scaling import log_slope
+
+    xs = [row["agents"] for row in full["by_agents"]]
+    assert r["slopes"]["world_ms"] == pytest.approx(
+        log_slope(xs, [row["world_ms"] for row in full["by_agents"]]))
+    assert full["runner"][0]["side"] == 10 and full["runner"][0]["env_steps_per_s"] > 0

@@ -24,6 +24,10 @@ BAD_FLAGS = [
     (["suite", "runs/none", "--episodes", "0"], "--episodes"),
     (["compare", "a", "b", "--points", "0"], "--points"),
     (["bench", "world", "--agents", "0"], "--agents"),
+    (["bench", "world", "--against", "magent3"], "--against"),
+    (["bench", "learner", "--updates", "0"], "--updates"),
+    (["bench", "scaling", "--runner-sides", "16,x"], "--runner-sides: not an integer"),
+    (["bench", "scaling", "--runner-sides", ","], "--runner-sides: need at least one"),
 ]
 
 

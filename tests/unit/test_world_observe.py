@@ -165,13 +165,32 @@ def test_frames_t_minus_one_and_t() -> None:
     assert (obs2.spatial[:, 0] == obs.spatial[:, 1]).all()
 
 
-def test_returned_observations_are_independent_arrays() -> None:
+def test_returned_observations_are_read_only_and_stay_as_they_were() -> None:
     w, obs = world(np.zeros((3, 3), dtype=bool), [(1, 1)])
     keep = obs.spatial.copy()
-    obs.spatial[:] = False  # a caller scribbling on its copy must not leak into the world
-    obs.features[:] = 5
-    nxt = w.step(np.array([STAY])).obs
+    with pytest.raises(ValueError, match="read-only"):
+        obs.spatial[:] = False  # the world builds frame t+1 from this array: no writes
+    with pytest.raises(ValueError, match="read-only"):
+        obs.features[:] = 5
+    nxt = w.step(np.array([RIGHT])).obs
     assert (nxt.spatial[:, 0] == keep[:, 1]).all()
+    assert (obs.spatial == keep).all()  # an observation handed out never changes
+    assert w.observe() is nxt
+
+
+@pytest.mark.parametrize("k", [0, 1, 5, 6, 7, 8, 12])
+def test_frames_match_a_cell_by_cell_cut_for_every_view_width(k: int) -> None:
+    # Views up to 15 cells wide are stored as overlapping 16-byte rows, wider ones byte-exact:
+    # both must give exactly the window, whatever the neighbouring agents' frames hold.
+    rng = np.random.default_rng(k)
+    goals = rng.random((30, 37)) < 0.1
+    w = GridWorld(WorldConfig(k=k, max_steps=100), seed=k)
+    obs = w.reset(goals, n_agents=int(goals.sum()) + 9)
+    for _ in range(25):
+        prev = obs.spatial[:, 1].copy()
+        obs = w.step(rng.integers(0, 5, w.n_agents)).obs
+        assert (obs.spatial[:, 1] == reference_frames(w)).all()
+        assert (obs.spatial[:, 0] == prev).all()
 
 
 def test_features_one_hot_reward_position_goals() -> None:
