@@ -112,6 +112,7 @@ def _plot(result: dict[str, Any], path: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib import ticker
 
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
     for ax, rows, key, label in ((axes[0], result["by_agents"], "agents", "agents (150 × 150)"),
@@ -125,6 +126,8 @@ def _plot(result: dict[str, Any], path: Path) -> None:
         ax.loglog([lo, hi], [ref, ref * (hi / lo) ** power], ":", color="grey",
                   label="linear in agents")
         ax.set_xlabel(label)
+        ax.xaxis.set_major_formatter(ticker.ScalarFormatter())
+        ax.xaxis.set_minor_formatter(ticker.NullFormatter())
         ax.set_ylabel("ms per env step")
         ax.legend(fontsize=8)
         ax.grid(True, which="both", alpha=0.3)
