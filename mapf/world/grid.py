@@ -185,7 +185,6 @@ class GridWorld:
         # Team of each padded cell's goal while it is uncovered, else -1 (no team is -1): one
         # gather tells whether an agent stands on an open goal of its own team.
         self._open_team = self._goal_flat.copy()
-        # (row, col) in the grid of each padded flat cell: positions follow cells by a gather.
         # (row, col) in the grid of each padded flat cell: positions follow the cells by a
         # gather, made only when something asks for them (`_positions`).
         self._cell_pos = np.stack(np.divmod(np.arange(hp * wp), wp), axis=1) - pad
@@ -203,7 +202,6 @@ class GridWorld:
         self._committed = np.zeros(n, dtype=bool)
         self._last_action = np.full(n, STAY, dtype=np.int64)
         self._last_reward = np.zeros(n, dtype=np.float32)
-        self._rows = np.arange(n)
         # Per padded cell: the row/(H-1), col/(W-1) features (a gather per step, not a division).
         div = np.array([max(h - 1, 1), max(w - 1, 1)], dtype=np.float64)
         self._pos_feat = (self._cell_pos / div).astype(np.float32).T.copy()  # (2, Hp·Wp)
