@@ -3,40 +3,44 @@
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 from collections.abc import Sequence
 
-from mapf.commands import (
-    bench_cmd,
-    chaos_cmd,
-    compare_cmd,
-    eval_cmd,
-    router_cmd,
-    suite_cmd,
-    train_cmd,
-    up_cmd,
-    view_cmd,
-)
+# Each command's module, imported only when that command runs (or for the full help): the
+# training commands import torch, ~3 s that `mapf router` or `mapf view` should not pay.
+COMMANDS: dict[str, str] = {
+    "up": "mapf.commands.up_cmd",
+    "train": "mapf.commands.train_cmd",
+    "eval": "mapf.commands.eval_cmd",
+    "suite": "mapf.commands.suite_cmd",
+    "compare": "mapf.commands.compare_cmd",
+    "bench": "mapf.commands.bench_cmd",
+    "router": "mapf.commands.router_cmd",
+    "chaos": "mapf.commands.chaos_cmd",
+    "view": "mapf.commands.view_cmd",
+}
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The `mapf` parser with every command, or with `only` that one (its module alone loads)."""
     parser = argparse.ArgumentParser(prog="mapf", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
-    up_cmd.add_parser(sub)
-    train_cmd.add_parser(sub)
-    eval_cmd.add_parser(sub)
-    suite_cmd.add_parser(sub)
-    compare_cmd.add_parser(sub)
-    bench_cmd.add_parser(sub)
-    router_cmd.add_parser(sub)
-    chaos_cmd.add_parser(sub)
-    view_cmd.add_parser(sub)
+    for name, module in COMMANDS.items():
+        if only is None or name == only:
+            importlib.import_module(module).add_parser(sub)
     return parser
 
 
+def _command_of(argv: Sequence[str]) -> str | None:
+    """The command `argv` starts with, if it starts with one (else the full parser answers)."""
+    return argv[0] if argv and argv[0] in COMMANDS else None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    words = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(_command_of(words))
+    args = parser.parse_args(words)
     try:
         return int(args.func(args) or 0)
     except (ValueError, FileNotFoundError) as err:
