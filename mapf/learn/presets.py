@@ -25,6 +25,7 @@ class TrainConfig(BaseModel):
     # The far view (`mapf.world.farview`): block sides of the coarse 3×3 views of open goals
     # and free agents appended to the features. () = the paper's observation.
     far_scales: tuple[int, ...] = ()
+    far_depth: bool = False  # with the far view: how much deeper each block's open goals lie
     # Committed agents show in the window's wall channel too (WorldConfig.committed_as_wall).
     committed_as_wall: bool = False
     # DESIGN §3: commit by choosing STAY on an uncovered own goal ("stay", the paper's), or on

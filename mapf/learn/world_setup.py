@@ -28,7 +28,8 @@ def world_config(cfg: TrainConfig, max_steps: int | None = None) -> WorldConfig:
 def view_fields(cfg: TrainConfig) -> dict[str, Any]:
     """The WorldConfig fields that shape what a preset's network sees: every world a θ⁻ of
     this preset acts in (training, evaluation, the probe) must be built with them."""
-    return {"far_scales": cfg.far_scales, "committed_as_wall": cfg.committed_as_wall}
+    return {"far_scales": cfg.far_scales, "committed_as_wall": cfg.committed_as_wall,
+            "far_depth": cfg.far_depth}
 
 
 def feature_count(cfg: TrainConfig) -> int:

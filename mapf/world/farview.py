@@ -81,3 +81,39 @@ def far_view(
         out[:, base + 9:base + PER_SCALE] = np.sqrt(
             block_sums(agent_table, corners).reshape(n, 9) / area)
     return out
+
+
+DEPTH_SCALE = 4.0  # cells of commit depth over which the depth feature saturates (tanh)
+
+
+def depth_features(n_scales: int) -> int:
+    """Features the depth view adds for `n_scales` scales: one per block."""
+    return 9 * n_scales
+
+
+def depth_view(
+    scales: tuple[int, ...],
+    goal_table: np.ndarray,
+    depth_table: np.ndarray,
+    rows: np.ndarray,
+    cols: np.ndarray,
+    own_depth: np.ndarray,
+) -> np.ndarray:
+    """float32 (n, depth_features(len(scales))): per scale and block, how much deeper than the
+    viewer's cell the block's open goals lie on average (tanh of the difference over
+    DEPTH_SCALE; 0 for a block without one). Depth is the pattern's static commit depth, the
+    steps in from the free space outside it: the goals inside an outline read deeper than
+    the outline, so an agent on a ring can tell that it encloses open goals.
+
+    `goal_table`, `depth_table`: `summed_area` of the viewer team's open goals and of those
+    goals' depths; `own_depth`: (n,) the depth of each viewer's cell."""
+    n = rows.size
+    out = np.empty((n, depth_features(len(scales))), dtype=np.float32)
+    for i, s in enumerate(scales):
+        corners = _corners(goal_table.shape, rows, cols, s)
+        count = block_sums(goal_table, corners).reshape(n, 9)
+        total = block_sums(depth_table, corners).reshape(n, 9)
+        mean = total / np.maximum(count, 1)
+        diff = np.where(count > 0, mean - own_depth[:, None], 0.0)
+        out[:, 9 * i:9 * i + 9] = np.tanh(diff / DEPTH_SCALE)
+    return out

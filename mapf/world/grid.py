@@ -8,7 +8,14 @@ from typing import Literal, get_args
 
 import numpy as np
 
-from mapf.world.farview import check_scales, far_features, far_view, summed_area
+from mapf.world.farview import (
+    check_scales,
+    depth_features,
+    depth_view,
+    far_features,
+    far_view,
+    summed_area,
+)
 from mapf.world.moves import parse_layout, place_agents, resolve_moves
 from mapf.world.observe import ObsBuilder, frame_buffer
 from mapf.world.seal import FillOrder, commit_depth
@@ -29,7 +36,8 @@ COMMIT_RULES: tuple[str, ...] = get_args(CommitRule)
 
 def n_features(config: WorldConfig) -> int:
     """Length of the feature vector: the base features, then the far view's densities."""
-    return N_FEATURES + far_features(len(config.far_scales))
+    scales = len(config.far_scales)
+    return N_FEATURES + far_features(scales) + (depth_features(scales) if config.far_depth else 0)
 
 
 def n_channels(n_teams: int) -> int:
@@ -60,9 +68,14 @@ class WorldConfig:
     # without it a wall of committed agents looks like a crowd of agents standing still.
     # False = the paper's observation.
     committed_as_wall: bool = False
+    # With the far view: per block, how much deeper its open goals lie than the agent's cell
+    # (`farview.depth_view`). False = off (the far view's densities only).
+    far_depth: bool = False
 
     def __post_init__(self) -> None:
         check_scales(self.far_scales)
+        if self.far_depth and not self.far_scales:
+            raise ValueError("far_depth needs far_scales (it reads the far view's blocks)")
         if self.k < 0 or self.n_teams < 1 or self.max_steps < 1:
             raise ValueError(f"need k >= 0, n_teams >= 1, max_steps >= 1: {self}")
         if self.shallow_commit_penalty < 0 or self.fill_order_penalty < 0:
@@ -128,6 +141,8 @@ class GridWorld:
         self._n_covered = 0
         self._fill_order: FillOrder | None = None
         self._far_goals: list[np.ndarray] = []  # per team: summed-area table of open goals
+        self._far_depths: list[np.ndarray] = []  # per team: the same of those goals' depths
+        self._depth = np.zeros((0, 0), dtype=np.int64)  # the pattern's commit depth per cell
         self._far_goals_at = -1  # the covered count those tables were built at
 
     @property
@@ -195,8 +210,13 @@ class GridWorld:
 
         self._obs = ObsBuilder(self._k, pad, n_teams, walls, goal_pad)
         self._fill_order = None  # built per episode only when its penalty is on (a BFS + levels)
-        if self.config.fill_order_penalty and self._stay_commits:
-            self._fill_order = FillOrder(commit_depth(goal_team >= 0, blocked))
+        ordered = bool(self.config.fill_order_penalty) and self._stay_commits
+        if self.config.far_depth or ordered:  # the pattern's commit depth: one BFS an episode
+            depth = commit_depth(goal_team >= 0, blocked)
+            self._fill_order = FillOrder(depth) if ordered else None
+            # Unreachable cells (H·W + 1) read as the deepest level for the depth view.
+            reach = depth <= depth.size
+            self._depth = np.where(reach, depth, depth[reach].max(initial=0))
         self._obs.place_agents(self._cells, self._teams)
         self._far_goals_at = -1  # the far view's goal tables are stale
         self._committed = np.zeros(n, dtype=bool)
@@ -323,11 +343,16 @@ class GridWorld:
 
     def _far_view(self) -> np.ndarray:
         """Each agent's far view of its own team: open goals and uncommitted agents."""
-        out = np.empty((self.n_agents, far_features(len(self.config.far_scales))), np.float32)
+        cfg = self.config
+        width = far_features(len(cfg.far_scales))
+        out = np.empty((self.n_agents, width + (depth_features(len(cfg.far_scales))
+                                                if cfg.far_depth else 0)), np.float32)
         if self._far_goals_at != self._n_covered:  # goal tables change only on a commit
             covered = self.covered
-            self._far_goals = [summed_area((self._goal_team == team) & ~covered)
-                               for team in range(self.config.n_teams)]
+            open_goals = [(self._goal_team == team) & ~covered for team in range(cfg.n_teams)]
+            self._far_goals = [summed_area(g) for g in open_goals]
+            if cfg.far_depth:
+                self._far_depths = [summed_area(np.where(g, self._depth, 0)) for g in open_goals]
             self._far_goals_at = self._n_covered
         for team in range(self.config.n_teams):  # a loop over teams, vectorised over agents
             members = self._teams == team
@@ -338,8 +363,12 @@ class GridWorld:
             pos = self._positions()
             free[pos[movers, 0], pos[movers, 1]] = True  # agents never share a cell
             rows, cols = pos[members, 0], pos[members, 1]
-            out[members] = far_view(self.config.far_scales, self._far_goals[team],
-                                    summed_area(free), rows, cols)
+            out[members, :width] = far_view(cfg.far_scales, self._far_goals[team],
+                                            summed_area(free), rows, cols)
+            if cfg.far_depth:
+                out[members, width:] = depth_view(cfg.far_scales, self._far_goals[team],
+                                                  self._far_depths[team], rows, cols,
+                                                  self._depth[rows, cols])
         return out
 
     def _positions(self) -> np.ndarray:

@@ -76,3 +76,23 @@ def test_far_view_is_off_by_default_and_validated() -> None:
         WorldConfig(far_scales=(4,))
     with pytest.raises(ValueError, match="odd"):
         TrainConfig(far_scales=(0,))
+
+
+def test_depth_view_reads_the_goals_inside_a_ring_as_deeper() -> None:
+    goals = np.zeros((30, 30), dtype=bool)
+    goals[5, 5:25] = goals[24, 5:25] = goals[5:25, 5] = goals[5:25, 24] = True  # the ring
+    goals[12:18, 12:18] = True  # goals inside it
+    w = GridWorld(WorldConfig(k=1, far_scales=(5,), far_depth=True), seed=0)
+    obs = w.reset(goals, n_agents=2, positions=np.array([[5, 15], [1, 15]]))
+    depth = obs.features[:, N_FEATURES + 18:].reshape(2, 3, 3)  # after 9 goal + 9 agent blocks
+    on_ring, outside = depth
+    assert on_ring[2, 1] > 0.9  # below: the inner goals, 7 steps deeper than the ring
+    assert on_ring[1, 1] == 0 and on_ring[0].tolist() == [0, 0, 0]  # the ring itself; nothing
+    assert 0 < outside[2, 1] < 1  # from outside, the ring below reads one step deeper
+    w2 = GridWorld(WorldConfig(k=1, far_scales=(5,)), seed=0)
+    assert w2.reset(goals, n_agents=2).features.shape[1] == N_FEATURES + 18  # off: no columns
+
+
+def test_depth_view_needs_the_far_view() -> None:
+    with pytest.raises(ValueError, match="far_depth needs far_scales"):
+        WorldConfig(far_depth=True)
