@@ -43,7 +43,7 @@ def gemm_flops(gemms: list[Gemm]) -> float:
     return float(sum(2 * b * m * k * n for b, m, k, n, _ in gemms))
 
 
-def _median_s(fn: Callable[[], Any], repeats: int, inner: int) -> float:
+def median_seconds(fn: Callable[[], Any], repeats: int, inner: int) -> float:
     """Median over `repeats` of the mean seconds per call of `inner` back-to-back calls."""
     fn()
     times = []
@@ -72,7 +72,7 @@ def gemm_runner(gemms: list[Gemm]) -> Callable[[], None]:
 def square_mm_gflops(side: int = 1024) -> float:
     """GFLOP/s of one large square torch.mm: the machine's GEMM peak, for reference."""
     x, y = torch.rand(side, side), torch.rand(side, side)
-    return 2 * side**3 / _median_s(lambda: torch.mm(x, y), 5, 3) / 1e9
+    return 2 * side**3 / median_seconds(lambda: torch.mm(x, y), 5, 3) / 1e9
 
 
 def random_replay(cfg: TrainConfig, n: int, rng: np.random.Generator) -> ReplayTable:
@@ -127,11 +127,11 @@ def run(cfg: TrainConfig, updates: int, repeats: int, threads: int) -> dict[str,
     # minutes, so each round's ratio compares two measurements taken seconds apart.
     full_times, gemm_times = [], []
     for _ in range(repeats):
-        full_times.append(_median_s(full, 1, updates))
-        gemm_times.append(_median_s(run_gemms, 1, updates))
+        full_times.append(median_seconds(full, 1, updates))
+        gemm_times.append(median_seconds(run_gemms, 1, updates))
     ratios = [g / f for g, f in zip(gemm_times, full_times, strict=True)]
     full_s, peak_s = statistics.median(full_times), statistics.median(gemm_times)
-    parts = {name: _median_s(fn, repeats, updates) for name, fn in
+    parts = {name: median_seconds(fn, repeats, updates) for name, fn in
              (("sample", sample_only), ("to_tensors", to_tensors), ("update", update_only))}
     flops = gemm_flops(update_gemms(spec, team.n_slots, cfg.batch_size))
     achieved, peak = flops / full_s / 1e9, flops / peak_s / 1e9

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from mapf.bench.learner import _median_s, random_replay
+from mapf.bench.learner import median_seconds, random_replay
 from mapf.bench.world import random_goals
 from mapf.learn.presets import TrainConfig
 from mapf.learn.runner import LocalRunner, net_spec
@@ -70,7 +70,8 @@ def run(cfg: TrainConfig, steps: int, runner_sides: list[int], runner_s: float, 
     torch.set_num_threads(threads)
     team = SlotTeam(cfg, net_spec(cfg), cfg.slots)
     replay = random_replay(cfg, 4 * team.batch_transitions, np.random.default_rng(0))
-    update_ms = 1e3 * _median_s(lambda: team.train(replay.sample(team.batch_transitions)), 3, 10)
+    batch = team.batch_transitions
+    update_ms = 1e3 * median_seconds(lambda: team.train(replay.sample(batch)), 3, 10)
     by_agents = [{"side": 150, "agents": n, **_world_and_acting(cfg, team, 150, n, steps, 0)}
                  for n in agents]
     by_side = []

@@ -344,9 +344,8 @@ class GridWorld:
     def _far_view(self) -> np.ndarray:
         """Each agent's far view of its own team: open goals and uncommitted agents."""
         cfg = self.config
-        width = far_features(len(cfg.far_scales))
-        out = np.empty((self.n_agents, width + (depth_features(len(cfg.far_scales))
-                                                if cfg.far_depth else 0)), np.float32)
+        width = far_features(len(cfg.far_scales))  # then the depth view's, if on
+        out = np.empty((self.n_agents, n_features(cfg) - N_FEATURES), np.float32)
         if self._far_goals_at != self._n_covered:  # goal tables change only on a commit
             covered = self.covered
             open_goals = [(self._goal_team == team) & ~covered for team in range(cfg.n_teams)]
