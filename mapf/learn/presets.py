@@ -26,6 +26,8 @@ class TrainConfig(BaseModel):
     # and free agents appended to the features. () = the paper's observation.
     far_scales: tuple[int, ...] = ()
     far_depth: bool = False  # with the far view: how much deeper each block's open goals lie
+    # Staged goals (WorldConfig.staged_goals): open goals show only once due in the fill order.
+    staged_goals: bool = False
     # Committed agents show in the window's wall channel too (WorldConfig.committed_as_wall).
     committed_as_wall: bool = False
     # DESIGN §3: commit by choosing STAY on an uncovered own goal ("stay", the paper's), or on

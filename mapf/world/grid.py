@@ -71,6 +71,10 @@ class WorldConfig:
     # With the far view: per block, how much deeper its open goals lie than the agent's cell
     # (`farview.depth_view`). False = off (the far view's densities only).
     far_depth: bool = False
+    # Staged goals: an open goal shows in the views (window, counts, far view) only once its
+    # turn in the fill order has come (`seal.FillOrder`), like a blueprint handed out layer
+    # by layer. It stays a goal: an agent may still commit on a hidden one. False = paper.
+    staged_goals: bool = False
 
     def __post_init__(self) -> None:
         check_scales(self.far_scales)
@@ -144,6 +148,10 @@ class GridWorld:
         self._far_depths: list[np.ndarray] = []  # per team: the same of those goals' depths
         self._depth = np.zeros((0, 0), dtype=np.int64)  # the pattern's commit depth per cell
         self._far_goals_at = -1  # the covered count those tables were built at
+        self._penalise_order = False  # fill_order_penalty applies (it needs `_fill_order`)
+        self._due = np.zeros((0, 0), dtype=bool)  # `_due_goals`, as of `_due_at` covered goals
+        self._due_at = -1
+        self._shown_flat = np.zeros(0, dtype=bool)  # staged: padded flat goals in the views
 
     @property
     def obs_dim(self) -> int:
@@ -209,17 +217,22 @@ class GridWorld:
         self._dflat = np.array([0, -wp, wp, -1, 1], dtype=np.int64)  # ACTION_DELTAS, flattened
 
         self._obs = ObsBuilder(self._k, pad, n_teams, walls, goal_pad)
-        self._fill_order = None  # built per episode only when its penalty is on (a BFS + levels)
-        ordered = bool(self.config.fill_order_penalty) and self._stay_commits
-        if self.config.far_depth or ordered:  # the pattern's commit depth: one BFS an episode
+        self._fill_order = None  # built per episode only when needed (a BFS + levels)
+        self._penalise_order = bool(self.config.fill_order_penalty) and self._stay_commits
+        staged = self.config.staged_goals
+        if self.config.far_depth or self._penalise_order or staged:  # one BFS an episode
             depth = commit_depth(goal_team >= 0, blocked)
-            self._fill_order = FillOrder(depth) if ordered else None
+            self._fill_order = FillOrder(depth) if self._penalise_order or staged else None
             # Unreachable cells (H·W + 1) read as the deepest level for the depth view.
             reach = depth <= depth.size
             self._depth = np.where(reach, depth, depth[reach].max(initial=0))
         self._obs.place_agents(self._cells, self._teams)
         self._far_goals_at = -1  # the far view's goal tables are stale
+        self._due_at = -1
         self._committed = np.zeros(n, dtype=bool)
+        if staged:  # the builder starts with every goal in view
+            self._shown_flat = self._goal_flat >= 0
+            self._restage()
         self._last_action = np.full(n, STAY, dtype=np.int64)
         self._last_reward = np.zeros(n, dtype=np.float32)
         # Per padded cell: the row/(H-1), col/(W-1) features (a gather per step, not a division).
@@ -273,8 +286,8 @@ class GridWorld:
         if fresh.size:
             committed = was | newly
             rewards[fresh] = cfg.commit_reward
-            if self._fill_order is not None:  # judged on the state before this step's commits
-                due = self._fill_order.committable(self.open_goals(), ~self.blocked_for_good())
+            if self._penalise_order:  # judged on the state before this step's commits
+                due = self._due_goals()
                 rows, cols = self._positions()[fresh].T
                 rewards[fresh] -= cfg.fill_order_penalty * ~due[rows, cols]
             self._covered_flat[cells[fresh]] = True
@@ -282,10 +295,17 @@ class GridWorld:
             self._n_covered += int(fresh.size)
             if cfg.shallow_commit_penalty and self._stay_commits:
                 rewards[fresh] -= cfg.shallow_commit_penalty * self._shallow(fresh)
-            self._obs.cover_goals(cells[fresh], self._teams[fresh])
+            if cfg.staged_goals:  # only the goals in view leave it
+                seen = fresh[self._shown_flat[cells[fresh]]]
+                self._obs.hide_goals(cells[seen], self._teams[seen])
+                self._shown_flat[cells[fresh]] = False
+            else:
+                self._obs.hide_goals(cells[fresh], self._teams[fresh])
             if cfg.committed_as_wall:
                 self._obs.mark_walls(cells[fresh])
         self._committed = committed
+        if fresh.size and cfg.staged_goals:
+            self._restage()
         self.t += 1
         self._last_action = act
         self._last_reward = rewards
@@ -305,6 +325,27 @@ class GridWorld:
             truncated=timeout and not finished,
             collisions=collisions,
         )
+
+    def _due_goals(self) -> np.ndarray:
+        """bool (H, W): open goals whose turn has come in the fill order; it changes only on
+        a commit, so it is recomputed only after one."""
+        assert self._fill_order is not None
+        if self._due_at != self._n_covered:
+            self._due = self._fill_order.committable(self.open_goals(), ~self.blocked_for_good())
+            self._due_at = self._n_covered
+        return self._due
+
+    def _restage(self) -> None:
+        """Staged goals: show the open goals that came due, hide the ones no longer due."""
+        p, h, w = self._pad, self.height, self.width
+        due = np.zeros_like(self._covered_pad)
+        due[p : p + h, p : p + w] = self._due_goals()
+        due_flat = due.reshape(-1)
+        hide = np.flatnonzero(self._shown_flat & ~due_flat)
+        show = np.flatnonzero(due_flat & ~self._shown_flat)
+        self._obs.hide_goals(hide, self._goal_flat[hide])
+        self._obs.show_goals(show, self._goal_flat[show])
+        self._shown_flat = due_flat
 
     def _shallow(self, agents: np.ndarray) -> np.ndarray:
         """bool (m,): the cell beyond each committing agent, along its last move, is still an
@@ -347,8 +388,12 @@ class GridWorld:
         width = far_features(len(cfg.far_scales))  # then the depth view's, if on
         out = np.empty((self.n_agents, n_features(cfg) - N_FEATURES), np.float32)
         if self._far_goals_at != self._n_covered:  # goal tables change only on a commit
-            covered = self.covered
-            open_goals = [(self._goal_team == team) & ~covered for team in range(cfg.n_teams)]
+            p, h, w = self._pad, self.height, self.width
+            if cfg.staged_goals:  # the goals in view
+                seen = self._shown_flat.reshape(self._covered_pad.shape)[p : p + h, p : p + w]
+            else:
+                seen = ~self.covered
+            open_goals = [(self._goal_team == team) & seen for team in range(cfg.n_teams)]
             self._far_goals = [summed_area(g) for g in open_goals]
             if cfg.far_depth:
                 self._far_depths = [summed_area(np.where(g, self._depth, 0)) for g in open_goals]

@@ -118,19 +118,31 @@ class ObsBuilder:
         self._set(old, teams, self.agent_ch, False)
         self._set(new, teams, self.agent_ch, True)
 
-    def cover_goals(self, cells: np.ndarray, teams: np.ndarray) -> None:
-        """Goals of `teams` on padded flat `cells` are now covered: hide them, update counts."""
+    def hide_goals(self, cells: np.ndarray, teams: np.ndarray) -> None:
+        """Goals of `teams` on padded flat `cells` leave the views (covered, or not yet due
+        when goals are staged): clear their bits, update the counts."""
         self._set(cells, teams, self.goal_ch, False)
-        # The goal leaves every window that contains it: a V x V block of centres around it.
+        self._count(cells, teams, -1)
+
+    def show_goals(self, cells: np.ndarray, teams: np.ndarray) -> None:
+        """Hidden goals of `teams` on padded flat `cells` show again (staged goals)."""
+        self._set(cells, teams, self.goal_ch, True)
+        self._count(cells, teams, 1)
+
+    def _count(self, cells: np.ndarray, teams: np.ndarray, sign: int) -> None:
+        """Add `sign` to the goal count of every window that holds one of `cells`: a V x V
+        block of centres around each."""
+        if cells.size == 0:
+            return
         idx = ((teams * (self.hp * self.wp) + cells - self._corner)[:, None]
                + self._box[None, :]).reshape(-1)
         if cells.size == 1:  # one box: its indices are distinct
-            self._cnt_flat[idx] -= 1
+            self._cnt_flat[idx] += sign
             return
         # Boxes may overlap: count each centre's hits over their span (ufunc.at cost 5× more).
         lo = int(idx.min())
         hits = np.bincount(idx - lo)
-        self._cnt_flat[lo:lo + hits.size] -= hits
+        self._cnt_flat[lo:lo + hits.size] += sign * hits.astype(self._cnt_flat.dtype)
 
     def mark_walls(self, cells: np.ndarray) -> None:
         """Padded flat `cells` are obstacles for good from now on, in every team's view."""
