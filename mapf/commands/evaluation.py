@@ -12,6 +12,7 @@ import numpy as np
 import torch
 
 from mapf.commands.targets import AVERAGE, TARGET
+from mapf.learn.convnet import ConvSpec
 from mapf.learn.ensemble import NetSpec, SlotEnsemble
 from mapf.learn.evaluate import (
     EpisodeResult,
@@ -82,8 +83,10 @@ def load_target(
     if not path.is_file():
         raise FileNotFoundError(f"no trained θ⁻ at {path}")
     data = torch.load(path, map_location="cpu")
+    conv = data["spec"].get("conv")  # files from before the centralised baseline have none
     spec = NetSpec(int(data["spec"]["obs_dim"]), int(data["spec"]["n_actions"]),
-                   tuple(int(h) for h in data["spec"]["hidden"]))
+                   tuple(int(h) for h in data["spec"]["hidden"]),
+                   None if conv is None else ConvSpec(**conv))
     return data["flat"], spec, data
 
 
@@ -108,7 +111,8 @@ def make_policy(
             raise ValueError(f"--policy {name} needs RUN_DIR (or --policy random|greedy|oracle)")
         path = Path(target) if target is not None else default_network(Path(run_dir))
         flat, spec, _ = load_target(run_dir, path)
-        if name == "slots":
+        if name == "slots" or cfg.own_targets:  # independent targets: no one network
+            print(f"{name}: the slots of {run_dir}, round-robin", file=sys.stderr)
             return SlotsPolicy(load_slots(run_dir, spec, cfg.slots))
         print(f"learned: {path}", file=sys.stderr)
         return LearnedPolicy(flat, spec, seed=seed)

@@ -7,19 +7,18 @@ import json
 from pathlib import Path
 from typing import Any
 
-import torch
-
 from mapf.commands.evaluation import PatternSpec, default_goals_range, evaluate, write_plot
 from mapf.commands.zero_shot import ZeroShotProbe
-from mapf.learn.evaluate import LearnedPolicy
+from mapf.learn.evaluate import Network, policy_of
 from mapf.learn.presets import TrainConfig
 from mapf.learn.runner import net_spec
 from mapf.learn.world_setup import view_fields
 from mapf.world.baselines import GreedyPolicy, Policy, RandomPolicy
 
 
-def final_evaluation(run_dir: Path, target_flat: torch.Tensor, cfg: TrainConfig) -> dict[str, Any]:
-    """Learned θ⁻ and random walk on the same held-out patterns; summary, plots and a GIF."""
+def final_evaluation(run_dir: Path, network: Network, cfg: TrainConfig) -> dict[str, Any]:
+    """The learned network (θ̄, θ⁻ or the slots: `policy_of`) and random walk on the same
+    held-out patterns; summary, plots and a GIF."""
     out = Path(run_dir) / "eval"
     out.mkdir(parents=True, exist_ok=True)
     spec = net_spec(cfg)
@@ -31,7 +30,7 @@ def final_evaluation(run_dir: Path, target_flat: torch.Tensor, cfg: TrainConfig)
         ("x", PatternSpec(shape="x"), 5),
     ):
         curves = {}
-        policies = (("learned", LearnedPolicy(target_flat, spec)), ("random_walk", RandomPolicy()))
+        policies = (("learned", policy_of(network, spec)), ("random_walk", RandomPolicy()))
         for name, policy in policies:
             gif = out / f"{label}.gif" if name == "learned" else None
             s, results = evaluate(policy, pattern, size=size, k=cfg.k, steps=steps,
@@ -43,7 +42,7 @@ def final_evaluation(run_dir: Path, target_flat: torch.Tensor, cfg: TrainConfig)
     probe = ZeroShotProbe(episodes=3)
     curves = {}
     probed: tuple[tuple[str, Policy], ...] = (
-        ("learned", LearnedPolicy(target_flat, spec)), ("greedy", GreedyPolicy()))
+        ("learned", policy_of(network, spec)), ("greedy", GreedyPolicy()))
     for name, probed_policy in probed:
         s, curves[name] = probe.run(probed_policy, cfg)
         summary[f"{probe.label}/{name}"] = s

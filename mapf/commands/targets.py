@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from pathlib import Path
 from typing import Any
@@ -22,7 +23,8 @@ def write_network(path: Path, flat: torch.Tensor, spec: NetSpec, **meta: Any) ->
     """One network with its shape, what `mapf eval` loads, written atomically."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
-    spec_d = {"obs_dim": spec.obs_dim, "n_actions": spec.n_actions, "hidden": list(spec.hidden)}
+    spec_d = {"obs_dim": spec.obs_dim, "n_actions": spec.n_actions, "hidden": list(spec.hidden),
+              "conv": None if spec.conv is None else dataclasses.asdict(spec.conv)}
     torch.save({"flat": flat.detach().cpu(), "spec": spec_d, **meta}, tmp)
     tmp.replace(path)
 
@@ -40,7 +42,8 @@ class RunAverage:
     kept in RUN/average.pt, which a resumed run (`resume`) continues and a new one replaces."""
 
     def __init__(self, cfg: TrainConfig, run_dir: Path, spec: NetSpec, resume: bool) -> None:
-        self.start = cfg.target_average_from
+        # Independent targets have no θ⁻ to average (their slots are evaluated instead).
+        self.start = None if cfg.own_targets else cfg.target_average_from
         self.path = Path(run_dir) / AVERAGE
         self.spec, self.k = spec, cfg.k
         self.average = TailAverage()

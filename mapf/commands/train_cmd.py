@@ -20,7 +20,7 @@ from mapf.commands.final_eval import final_evaluation
 from mapf.commands.progress import Progress
 from mapf.commands.targets import TARGET, RunAverage, run_fraction, write_network
 from mapf.commands.zero_shot import ProbeClock, ZeroShotProbe
-from mapf.learn.presets import TrainConfig, get_preset
+from mapf.learn.presets import METHODS, TrainConfig, get_preset
 from mapf.learn.runner import LocalRunner
 from mapf.rundir import RunDir, load_settings
 
@@ -37,6 +37,9 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--resume", type=Path, default=None,
                    help="continue the run in this directory (give --minutes: without it the "
                         "run goes on to the preset's episode count)")
+    p.add_argument("--method", choices=METHODS, default=None,
+                   help="what learns: mapf-dqn (the paper's, default), or a baseline on the "
+                        "same world and budget: independent | centralised")
     p.add_argument("--seed", type=non_negative_int, default=None)
     p.add_argument("--episodes", type=positive_int, default=None,
                    help="override the preset's episode count")
@@ -103,7 +106,8 @@ def run(args: argparse.Namespace) -> int:
         out = Path(args.resume)
     else:
         base = get_preset(args.preset)
-        cfg = apply_overrides(base, args.set, seed=args.seed, episodes=args.episodes)
+        cfg = apply_overrides(base, args.set, seed=args.seed, episodes=args.episodes,
+                              method=args.method)
         out = args.out or Path("runs") / f"{cfg.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     runner = LocalRunner(cfg, device=args.device)
     if args.resume:
@@ -113,8 +117,13 @@ def run(args: argparse.Namespace) -> int:
     average = RunAverage(cfg, run_dir.path, runner.spec, resume=bool(args.resume))
     train_loop(runner, run_dir, args.minutes, args.zero_shot_every, average)
     if not args.no_eval:
-        print(f"evaluating {average.describe()}", flush=True)
-        summary = final_evaluation(run_dir.path, average.network(runner.target_flat()), cfg)
+        network = runner.network()
+        if isinstance(network, torch.Tensor):
+            print(f"evaluating {average.describe()}", flush=True)
+            network = average.network(network)
+        else:
+            print("evaluating the slots, round-robin (independent targets: no θ⁻)", flush=True)
+        summary = final_evaluation(run_dir.path, network, cfg)
         print(json.dumps(summary))
     run_dir.close()
     return 0
@@ -172,7 +181,7 @@ def train_loop(
 def log_probe(runner: LocalRunner, run_dir: RunDir, probe: ZeroShotProbe, start: float) -> None:
     """One zero-shot record (θ⁻ as it is now) in metrics.jsonl and TensorBoard, and a line."""
     record = probe.record(
-        runner.target_flat(), runner.cfg, episode=runner.episode, env_steps=runner.env_steps,
+        runner.network(), runner.cfg, episode=runner.episode, env_steps=runner.env_steps,
         wall_s=time.monotonic() - start, target_version=runner.team.target_version,
     )
     # θ⁻ as probed, so any point of the curve can be evaluated later (`--target`).

@@ -6,10 +6,8 @@ import argparse
 from dataclasses import dataclass
 from typing import Any
 
-import torch
-
 from mapf.commands.evaluation import PatternSpec, evaluate
-from mapf.learn.evaluate import EpisodeResult, LearnedPolicy
+from mapf.learn.evaluate import EpisodeResult, Network, policy_of
 from mapf.learn.presets import TrainConfig
 from mapf.learn.runner import net_spec
 from mapf.learn.world_setup import view_fields
@@ -40,17 +38,17 @@ class ZeroShotProbe:
             commit_on=cfg.commit_on, view=view_fields(cfg),
         )
 
-    def learned(self, target_flat: torch.Tensor, cfg: TrainConfig) -> dict[str, Any]:
-        """θ⁻'s summary on this probe."""
-        summary, _ = self.run(LearnedPolicy(target_flat, net_spec(cfg)), cfg)
+    def learned(self, network: Network, cfg: TrainConfig) -> dict[str, Any]:
+        """The network's summary on this probe (θ⁻, or the slots of independent learners)."""
+        summary, _ = self.run(policy_of(network, net_spec(cfg)), cfg)
         return summary
 
     def record(
-        self, target_flat: torch.Tensor, cfg: TrainConfig, **context: Any
+        self, network: Network, cfg: TrainConfig, **context: Any
     ) -> dict[str, Any]:
         """One metrics.jsonl / TensorBoard record: `context` (episode, env_steps, wall_s, …)
         and `zero_shot/x150/completion` and `…/steps_to_85` of θ⁻ as it is now."""
-        summary = self.learned(target_flat, cfg)
+        summary = self.learned(network, cfg)
         base = f"zero_shot/{self.label}"
         return {**context, f"{base}/completion": summary["completion"],
                 f"{base}/steps_to_85": summary["steps_to_85"]}

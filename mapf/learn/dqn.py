@@ -10,7 +10,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from mapf.learn.ensemble import Device, SlotEnsemble, mlp_forward, stacked_forward
+from mapf.learn.ensemble import Device, SlotEnsemble, q_forward, stacked_forward
 from mapf.learn.inputs import to_input
 from mapf.learn.replay import TransitionBatch
 
@@ -67,6 +67,8 @@ class SlotLearner:
     A single Adam over the stacked tensors is an independent Adam per slot because Adam is
     elementwise and each slot's loss only reaches its own slice. (Its step count is shared,
     so this holds exactly as long as every update trains every slot, as `update` does.)
+    With `own_targets` each slot bootstraps from its own copy of itself instead (independent
+    learners, DQN's periodically copied target: `copy_targets`).
     """
 
     def __init__(
@@ -77,6 +79,7 @@ class SlotLearner:
         chunk_slots: int = 64,
         grad_clip: float | None = 10.0,
         huber_delta: float = 1.0,
+        own_targets: bool = False,
     ) -> None:
         if chunk_slots < 1:
             raise ValueError(f"chunk_slots must be >= 1, got {chunk_slots}")
@@ -93,7 +96,32 @@ class SlotLearner:
         self.optimizer = torch.optim.Adam(ensemble.parameters(), lr=lr, fused=fused)
         # Slots share their start, so their mean is that start: a sound θ⁻ before round 0.
         self.target_flat: torch.Tensor = ensemble.mean_flat().clone()
+        # Own targets: a stacked copy of every slot's layers (weights, then biases).
+        self.own_targets: list[torch.Tensor] | None = None
+        if own_targets:
+            layers = (*ensemble.weights(), *ensemble.biases())
+            self.own_targets = [p.detach().clone() for p in layers]
         self.n_updates = 0
+
+    @torch.no_grad()
+    def copy_targets(self) -> None:
+        """Own targets := the slots as they are now (and θ⁻ := their mean, for the record)."""
+        if self.own_targets is None:
+            raise RuntimeError("copy_targets needs a learner built with own_targets=True")
+        for t, p in zip(self.own_targets, (*self.ensemble.weights(), *self.ensemble.biases()),
+                        strict=True):
+            t.copy_(p)
+        self.target_flat = self.ensemble.mean_flat().clone()
+
+    def _next_target_q(self, next_obs: torch.Tensor, c0: int, c1: int) -> torch.Tensor:
+        """Q(s′, ·) under the target of slots [c0, c1): θ⁻, or each slot's own copy."""
+        if self.own_targets is not None:
+            n_w = len(self.own_targets) // 2
+            ws = [t[c0:c1] for t in self.own_targets[:n_w]]
+            return stacked_forward(ws, [t[c0:c1] for t in self.own_targets[n_w:]], next_obs)
+        s, b, d = next_obs.shape
+        q = q_forward(self.target_flat, self.ensemble.spec, next_obs.reshape(-1, d))
+        return q.view(s, b, -1)
 
     def set_target(self, flat: torch.Tensor) -> None:
         """θ⁻ := flat (copied onto the ensemble's device)."""
@@ -115,7 +143,7 @@ class SlotLearner:
         dones = batch.dones.to(dev)
         if obs.ndim != 3 or obs.shape[0] != s or next_obs.shape != obs.shape:
             raise ValueError(f"obs/next_obs must be ({s}, B, D), got {tuple(obs.shape)}")
-        b, d = obs.shape[1], obs.shape[2]
+        b = obs.shape[1]
         for name, a in (("actions", actions), ("rewards", rewards), ("dones", dones)):
             if a.shape != (s, b):
                 raise ValueError(f"{name} must be ({s}, {b}), got {tuple(a.shape)}")
@@ -140,9 +168,7 @@ class SlotLearner:
             c1 = min(s, c0 + self.chunk_slots)
             with torch.no_grad():
                 q_next_online = ens.forward_slots(next_obs[c0:c1], c0, c1)
-                q_next_target = mlp_forward(
-                    self.target_flat, ens.spec, next_obs[c0:c1].reshape(-1, d)
-                ).view(c1 - c0, b, -1)
+                q_next_target = self._next_target_q(next_obs[c0:c1], c0, c1)
                 y = double_dqn_target(
                     rewards[c0:c1], dones[c0:c1], q_next_online, q_next_target, self.gamma
                 )
@@ -197,6 +223,8 @@ class SlotLearner:
             "optimizer": copy.deepcopy(self.optimizer.state_dict()),
             "target_flat": self.target_flat.detach().cpu().clone(),
             "n_updates": self.n_updates,
+            **({} if self.own_targets is None else
+               {"own_targets": [t.detach().cpu().clone() for t in self.own_targets]}),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -204,3 +232,6 @@ class SlotLearner:
         self.optimizer.load_state_dict(copy.deepcopy(state["optimizer"]))
         self.set_target(state["target_flat"])
         self.n_updates = int(state["n_updates"])
+        if self.own_targets is not None:
+            for t, saved in zip(self.own_targets, state["own_targets"], strict=True):
+                t.copy_(saved)

@@ -10,33 +10,46 @@ import numpy as np
 import torch
 from torch import nn
 
+from mapf.learn.convnet import ConvSpec, conv_head, init_conv
+
 Device = str | torch.device
 
 
 @dataclass(frozen=True)
 class NetSpec:
-    """Shape of one Q-network: obs_dim -> hidden... -> n_actions, ReLU between layers."""
+    """Shape of one Q-network: obs_dim -> hidden... -> n_actions, ReLU between layers; with
+    `conv`, a 3×3 convolution over the view comes first (the centralised baseline's net)."""
 
     obs_dim: int
     n_actions: int
     hidden: tuple[int, ...] = (256, 256)
+    conv: ConvSpec | None = None
 
     @property
     def layer_dims(self) -> list[tuple[int, int]]:
         """(in, out) per linear layer."""
-        dims = [self.obs_dim, *self.hidden, self.n_actions]
+        first = self.obs_dim
+        if self.conv is not None:
+            first += self.conv.out_size - self.conv.in_size
+        dims = [first, *self.hidden, self.n_actions]
         return list(zip(dims[:-1], dims[1:], strict=True))
+
+    @property
+    def conv_params(self) -> int:
+        """Length of the convolution's part, which leads the flat vector (0 without one)."""
+        return self.conv.n_params if self.conv is not None else 0
 
     @property
     def n_params(self) -> int:
         """Length P of the flat parameter vector."""
-        return sum(i * o + o for i, o in self.layer_dims)
+        return self.conv_params + sum(i * o + o for i, o in self.layer_dims)
 
 
 def flat_layout(spec: NetSpec) -> list[tuple[int, int, int]]:
-    """Per layer: (offset of W, in, out); W is stored (in, out) row-major, b (out,) follows."""
+    """Per layer: (offset of W, in, out); W is stored (in, out) row-major, b (out,) follows
+    (after the convolution's parameters, if any)."""
     out: list[tuple[int, int, int]] = []
-    off = 0
+    off = spec.conv_params
     for i, o in spec.layer_dims:
         out.append((off, i, o))
         off += i * o + o
@@ -50,7 +63,7 @@ def init_flat(spec: NetSpec, seed: int, device: Device = "cpu") -> torch.Tensor:
     device or the global torch RNG.
     """
     gen = torch.Generator(device="cpu").manual_seed(int(seed))
-    parts: list[torch.Tensor] = []
+    parts: list[torch.Tensor] = [] if spec.conv is None else [init_conv(spec.conv, gen)]
     for i, o in spec.layer_dims:
         bound = 1.0 / math.sqrt(i)
         parts.append(torch.empty(i * o).uniform_(-bound, bound, generator=gen))
@@ -58,11 +71,11 @@ def init_flat(spec: NetSpec, seed: int, device: Device = "cpu") -> torch.Tensor:
     return torch.cat(parts).to(device)
 
 
-def mlp_forward(flat: torch.Tensor, spec: NetSpec, x: torch.Tensor) -> torch.Tensor:
+def q_forward(flat: torch.Tensor, spec: NetSpec, x: torch.Tensor) -> torch.Tensor:
     """Q-values (B, A) of the net whose flat parameters are `flat`, for inputs x (B, D)."""
     if flat.shape != (spec.n_params,):
         raise ValueError(f"flat must be ({spec.n_params},), got {tuple(flat.shape)}")
-    h = x
+    h = x if spec.conv is None else conv_head(flat[: spec.conv_params], spec.conv, x)
     layout = flat_layout(spec)
     for k, (off, i, o) in enumerate(layout):
         w = flat[off : off + i * o].view(i, o)  # views into flat: no parameter copies
@@ -102,10 +115,15 @@ def stacked_forward(
 class SlotEnsemble(nn.Module):
     """S slot networks as stacked parameters w{l} (S, in, out) and b{l} (S, 1, out)."""
 
-    def __init__(self, spec: NetSpec, n_slots: int, seed: int, device: Device = "cpu") -> None:
+    def __init__(
+        self, spec: NetSpec, n_slots: int, seed: int, device: Device = "cpu",
+        common_init: bool = True,
+    ) -> None:
         super().__init__()
         if n_slots < 1:
             raise ValueError(f"n_slots must be >= 1, got {n_slots}")
+        if spec.conv is not None:
+            raise ValueError("slot ensembles are MLPs: a conv net is the centralised baseline's")
         self.spec = spec
         self.n_slots = int(n_slots)
         self._n_layers = len(spec.layer_dims)
@@ -118,6 +136,9 @@ class SlotEnsemble(nn.Module):
             )
         # Common start for every slot (DESIGN §4): averaging only makes sense from one init.
         self.load_flat_all(init_flat(spec, seed, device))
+        if not common_init:  # the ablation: slot i starts from seed + i
+            for i in range(1, n_slots):
+                self.set_slot_flat(i, init_flat(spec, seed + i, device))
 
     @property
     def device(self) -> torch.device:

@@ -10,7 +10,7 @@ import numpy as np
 import torch
 
 from mapf.learn.acting import round_robin_slots
-from mapf.learn.ensemble import NetSpec, SlotEnsemble, mlp_forward
+from mapf.learn.ensemble import NetSpec, SlotEnsemble, q_forward
 from mapf.learn.inputs import to_input
 from mapf.world.baselines import Policy
 from mapf.world.grid import GridWorld, Observation
@@ -33,11 +33,23 @@ class LearnedPolicy:
     @torch.no_grad()
     def act(self, world: GridWorld, obs: Observation) -> np.ndarray:
         x = torch.from_numpy(to_input(obs.spatial, obs.features)).to(self.flat.device)
-        greedy = mlp_forward(self.flat, self.spec, x).argmax(dim=1).cpu().numpy()
+        greedy = q_forward(self.flat, self.spec, x).argmax(dim=1).cpu().numpy()
         if self.eps > 0:
             explore = self.rng.random(greedy.shape[0]) < self.eps
             greedy = np.where(explore, self.rng.integers(0, 5, greedy.shape[0]), greedy)
         return greedy.astype(np.int64)
+
+
+# What evaluation drives bodies with: one network's flat parameters (θ⁻, θ̄, the lead net),
+# or a team's slots round-robin (independent learners have no one network).
+Network = torch.Tensor | SlotEnsemble
+
+
+def policy_of(network: Network, spec: NetSpec) -> LearnedPolicy | SlotsPolicy:
+    """The greedy policy of `network`."""
+    if isinstance(network, SlotEnsemble):
+        return SlotsPolicy(network)
+    return LearnedPolicy(network, spec)
 
 
 class SlotsPolicy:

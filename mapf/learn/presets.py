@@ -2,10 +2,19 @@
 
 from __future__ import annotations
 
+from typing import Literal, get_args
+
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from mapf.world.farview import check_scales
 from mapf.world.grid import CommitRule
+
+# What trains the team (issue 18): the paper's MAPF-DQN, or one of its baselines on the same
+# world, protocol and budget. "independent": every slot with its own replay and its own
+# periodically copied target (nothing shared); "centralised": one lead network (a 3×3
+# convolution over each teammate's view, then fully connected) acts for every teammate.
+Method = Literal["mapf-dqn", "independent", "centralised"]
+METHODS: tuple[str, ...] = get_args(Method)
 
 
 class TrainConfig(BaseModel):
@@ -14,6 +23,14 @@ class TrainConfig(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
 
     name: str = "custom"
+    method: Method = "mapf-dqn"
+    # The paper's components one at a time, for the ablations (mapf-dqn only): one replay per
+    # slot instead of the team's central one; each slot's own copied target instead of θ⁻ =
+    # the slots' mean; a seed per slot instead of one common start.
+    central_replay: bool = True
+    mean_target: bool = True
+    common_init: bool = True
+    conv_filters: int = Field(16, ge=1)  # the centralised net's 3×3 maps
     # World and domain randomisation: the grid side is drawn per episode from [size_min, size_max].
     k: int = Field(4, ge=1, le=16)
     size_min: int = Field(20, ge=4)
@@ -104,6 +121,13 @@ class TrainConfig(BaseModel):
         if self.density_max is not None and self.density_min > self.density_max:
             raise ValueError(f"density_min ({self.density_min}) > density_max ({self.density_max})")
         check_scales(self.far_scales)
+        ablated = not (self.central_replay and self.mean_target and self.common_init)
+        if ablated and self.method != "mapf-dqn":
+            raise ValueError(f"central_replay, mean_target and common_init ablate mapf-dqn; "
+                             f"method {self.method!r} sets its own")
+        if self.method == "centralised" and self.k < 2:
+            raise ValueError("method 'centralised' needs k >= 2: its 3x3 convolution does not "
+                             "fit a 3x3 view (the paper leaves k = 1 out too)")
         if self.enclosure_span is not None:
             lo, hi = self.enclosure_span
             if not 0 < lo <= hi <= 1:
@@ -111,6 +135,16 @@ class TrainConfig(BaseModel):
         if self.goals_max > self.size_max * self.size_max // 2:
             raise ValueError(f"goals_max ({self.goals_max}) too large for size_max {self.size_max}")
         return self
+
+    @property
+    def slot_replays(self) -> bool:
+        """Each slot learns from the bodies it drove only (no central replay)."""
+        return self.method == "independent" or not self.central_replay
+
+    @property
+    def own_targets(self) -> bool:
+        """Each slot bootstraps from its own copy of itself, not from the slots' mean."""
+        return self.method == "independent" or not self.mean_target
 
 
 PRESETS: dict[str, TrainConfig] = {

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 import pickle
 import shutil
@@ -12,10 +13,14 @@ import numpy as np
 import torch
 
 from mapf.learn.acting import PendingTransitions, round_robin_slots
+from mapf.learn.central import CentralTeam
+from mapf.learn.convnet import ConvSpec
 from mapf.learn.ensemble import NetSpec
+from mapf.learn.evaluate import Network
 from mapf.learn.presets import TrainConfig
 from mapf.learn.replay import ReplayTable
 from mapf.learn.schedule import linear_epsilon
+from mapf.learn.slot_replay import SlotReplay
 from mapf.learn.team import SlotTeam
 from mapf.learn.world_setup import (
     feature_count,
@@ -27,8 +32,28 @@ from mapf.world.grid import N_ACTIONS, GridWorld
 
 
 def net_spec(cfg: TrainConfig) -> NetSpec:
-    """Input size follows the view: both frames' channels plus the feature vector."""
-    return NetSpec(math.prod(spatial_shape(cfg)) + feature_count(cfg), N_ACTIONS, tuple(cfg.hidden))
+    """Input size follows the view: both frames' channels plus the feature vector; the
+    centralised baseline's net convolves the view first."""
+    frames, channels, side, _ = spatial_shape(cfg)
+    conv = (ConvSpec(frames * channels, side, cfg.conv_filters)
+            if cfg.method == "centralised" else None)
+    return NetSpec(math.prod(spatial_shape(cfg)) + feature_count(cfg), N_ACTIONS,
+                   tuple(cfg.hidden), conv)
+
+
+def make_team(cfg: TrainConfig, spec: NetSpec, device: str = "cpu") -> SlotTeam | CentralTeam:
+    """What learns for the team under `cfg.method`."""
+    if cfg.method == "centralised":
+        return CentralTeam(cfg, spec, device=device)
+    return SlotTeam(cfg, spec, cfg.slots, device=device)
+
+
+def make_replay(cfg: TrainConfig) -> ReplayTable | SlotReplay:
+    """The team's central replay, or one table per slot (`cfg.slot_replays`)."""
+    if cfg.slot_replays:
+        return SlotReplay(cfg.slots, cfg.replay_capacity, spatial_shape(cfg), feature_count(cfg),
+                          seed=cfg.seed)
+    return ReplayTable(cfg.replay_capacity, spatial_shape(cfg), feature_count(cfg), seed=cfg.seed)
 
 
 class LocalRunner:
@@ -40,10 +65,8 @@ class LocalRunner:
         torch.manual_seed(cfg.seed)
         self.world = GridWorld(world_config(cfg), seed=cfg.seed)
         self.spec = net_spec(cfg)
-        self.team = SlotTeam(cfg, self.spec, cfg.slots, device=device)
-        self.replay = ReplayTable(
-            cfg.replay_capacity, spatial_shape(cfg), feature_count(cfg), seed=cfg.seed
-        )
+        self.team = make_team(cfg, self.spec, device=device)
+        self.replay = make_replay(cfg)
         self.episode = 0
         self.env_steps = 0
         self.updates = 0
@@ -96,7 +119,10 @@ class LocalRunner:
                 result.obs.spatial, result.obs.features, result.rewards, terminal
             )
             if batch is not None:
-                self.replay.insert(batch)
+                if isinstance(self.replay, SlotReplay):
+                    self.replay.insert(batch, slots[active])
+                else:
+                    self.replay.insert(batch)
             self._after_env_step()
             stats = self._train_after_step()
             if stats:
@@ -159,7 +185,10 @@ class LocalRunner:
         if not (path / "DONE").is_file():
             raise FileNotFoundError(f"no complete checkpoint at {path}")
         self.team.load_state_dict(torch.load(path / "team.pt", map_location=self.team.device))
-        self.replay = ReplayTable.load(path / "replay.npz")
+        if isinstance(self.replay, SlotReplay):
+            self.replay = SlotReplay.load(path / "replay.npz", self.cfg.slots)
+        else:
+            self.replay = ReplayTable.load(path / "replay.npz")
         with open(path / "state.pkl", "rb") as fh:
             state = pickle.load(fh)
         self.episode = state["episode"]
@@ -169,6 +198,13 @@ class LocalRunner:
         self.rng.bit_generator.state = state["rng"]
         self.world.rng.bit_generator.state = state["world_rng"]
 
+    def network(self) -> Network:
+        """What evaluation drives bodies with now: θ⁻ (the lead net for centralised), or a
+        copy of the slots for independent targets, which have no one network."""
+        if isinstance(self.team, SlotTeam) and self.cfg.own_targets:
+            return copy.deepcopy(self.team.ensemble).cpu()
+        return self.target_flat()
+
     def target_flat(self) -> torch.Tensor:
-        """The team's current θ⁻ (what evaluation drives bodies with)."""
-        return self.team.learner.target_flat.detach().cpu()
+        """The team's current network for evaluation: θ⁻ (the lead net for centralised)."""
+        return self.team.network()

@@ -24,13 +24,15 @@ class SlotTeam:
         self.spec = spec
         self.device = torch.device(device)
         # One seed for every slot of the team (DESIGN §4): the mean stays a good network.
-        self.ensemble = SlotEnsemble(spec, n_slots, seed=cfg.seed, device=device)
+        self.ensemble = SlotEnsemble(spec, n_slots, seed=cfg.seed, device=device,
+                                     common_init=cfg.common_init)
         self.learner = SlotLearner(
             self.ensemble,
             lr=cfg.lr,
             gamma=cfg.gamma,
             chunk_slots=cfg.chunk_slots,
             grad_clip=cfg.grad_clip,
+            own_targets=cfg.own_targets,
         )
         self.learner.set_target(self.ensemble.mean_flat())
         self.target_version = 0
@@ -80,8 +82,17 @@ class SlotTeam:
             self.target_version = version
 
     def average_target(self, version: int) -> None:
-        """In-process averaging: θ⁻ := mean of this team's slots (Eq. 9)."""
+        """In-process averaging: θ⁻ := mean of this team's slots (Eq. 9); with own targets,
+        each slot's target := a copy of itself instead."""
+        if self.cfg.own_targets:
+            self.learner.copy_targets()
+            self.target_version = version
+            return
         self.set_target(self.ensemble.mean_flat().detach(), version)
+
+    def network(self) -> torch.Tensor:
+        """The one network evaluation drives bodies with: θ⁻."""
+        return self.learner.target_flat.detach().cpu()
 
     def state_dict(self) -> dict[str, Any]:
         return {

@@ -13,7 +13,7 @@ from mapf.learn.ensemble import (
     flat_layout,
     group_ranks,
     init_flat,
-    mlp_forward,
+    q_forward,
 )
 
 SPEC = NetSpec(obs_dim=11, n_actions=5, hidden=(7, 6))
@@ -80,7 +80,7 @@ def test_forward_equals_loop_of_linear_mlps() -> None:
         flat = ens.get_slot_flat(i)
         ref = linear_mlp(flat, SPEC)(x[i])
         torch.testing.assert_close(out[i], ref, rtol=1e-5, atol=1e-6)
-        torch.testing.assert_close(mlp_forward(flat, SPEC, x[i]), ref, rtol=1e-5, atol=1e-6)
+        torch.testing.assert_close(q_forward(flat, SPEC, x[i]), ref, rtol=1e-5, atol=1e-6)
     # Slots really differ, so the comparison above can tell slots apart.
     assert not torch.allclose(out[0], out[1])
 
@@ -94,7 +94,7 @@ def test_act_values_equals_per_body_loop(slots: list[int]) -> None:
     out = ens.act_values(torch.tensor(slots), x)
     assert out.shape == (len(slots), SPEC.n_actions)
     for j, s in enumerate(slots):
-        ref = mlp_forward(ens.get_slot_flat(s), SPEC, x[j : j + 1])[0]
+        ref = q_forward(ens.get_slot_flat(s), SPEC, x[j : j + 1])[0]
         torch.testing.assert_close(out[j], ref, rtol=1e-5, atol=1e-6)
 
 

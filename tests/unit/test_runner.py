@@ -8,7 +8,9 @@ import numpy as np
 import torch
 
 from mapf.learn.presets import TrainConfig, get_preset
+from mapf.learn.replay import ReplayTable
 from mapf.learn.runner import LocalRunner
+from mapf.learn.team import SlotTeam
 
 
 def _cfg(**kw: object) -> TrainConfig:
@@ -19,6 +21,7 @@ def _cfg(**kw: object) -> TrainConfig:
 def test_every_acting_body_step_becomes_one_transition() -> None:
     runner = LocalRunner(_cfg())
     m = runner.run_episode()
+    assert isinstance(runner.replay, ReplayTable)
     # Each step, every body not yet committed acted once; commits only shrink that count.
     assert 0 < runner.replay.inserts <= m["agents"] * m["steps"]
     assert runner.replay.inserts >= m["steps"]
@@ -32,6 +35,7 @@ def test_target_is_mean_of_slots_after_each_round() -> None:
     assert runner.team.target_version == runner.env_steps // 10
     # Right after a refresh θ⁻ equals the slot mean; the slots have moved since the start.
     runner.team.average_target(runner.team.target_version + 1)
+    assert isinstance(runner.team, SlotTeam)
     assert torch.equal(runner.target_flat(), runner.team.ensemble.mean_flat().detach().cpu())
     assert runner.updates > 0
 
@@ -50,6 +54,7 @@ def test_resume_from_checkpoint_continues_identically(tmp_path: Path) -> None:
     for a, b in zip(expected, got, strict=True):
         assert a["completion"] == b["completion"] and a["env_steps"] == b["env_steps"]
         assert np.isclose(a["loss"], b["loss"]) and a["reward_per_agent"] == b["reward_per_agent"]
+    assert isinstance(straight.team, SlotTeam) and isinstance(resumed.team, SlotTeam)
     assert torch.equal(straight.team.ensemble.sum_flat(), resumed.team.ensemble.sum_flat())
     assert (tmp_path / "ck" / "DONE").is_file()
 

@@ -8,6 +8,7 @@ import pytest
 from mapf.learn.presets import get_preset
 from mapf.learn.runner import LocalRunner
 from mapf.learn.schedule import linear_epsilon, linear_lr
+from mapf.learn.team import SlotTeam
 
 
 def test_linear_lr_hand_values() -> None:
@@ -35,4 +36,5 @@ def test_team_follows_the_lr_schedule() -> None:
     batch = runner.replay.sample(runner.team.batch_transitions)
     stats = runner.team.train(batch)
     assert stats["lr"] == pytest.approx(5e-4)
+    assert isinstance(runner.team, SlotTeam)
     assert all(np.isclose(g["lr"], 5e-4) for g in runner.team.learner.optimizer.param_groups)

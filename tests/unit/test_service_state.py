@@ -56,6 +56,7 @@ def test_agent_state_round_trip_is_exact(tmp_path: Path) -> None:
     for _ in range(3):  # trained slots, Adam moments, a θ⁻ round or more
         runner.run_episode()
     team, rng = runner.team, np.random.default_rng(5)
+    assert isinstance(team, SlotTeam)
     rng.random(3)
     assert team.learner.n_updates > 0 and team.target_version > 0
     path = tmp_path / "agent-w.pt"
