@@ -111,7 +111,7 @@ def make_policy(
             raise ValueError(f"--policy {name} needs RUN_DIR (or --policy random|greedy|oracle)")
         path = Path(target) if target is not None else default_network(Path(run_dir))
         flat, spec, _ = load_target(run_dir, path)
-        if name == "slots" or cfg.own_targets:  # independent targets: no one network
+        if name == "slots" or cfg.evaluates_slots:  # independent targets, MADDPG: no θ⁻
             print(f"{name}: the slots of {run_dir}, round-robin", file=sys.stderr)
             return SlotsPolicy(load_slots(run_dir, spec, cfg.slots))
         print(f"learned: {path}", file=sys.stderr)

@@ -122,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"evaluating {average.describe()}", flush=True)
             network = average.network(network)
         else:
-            print("evaluating the slots, round-robin (independent targets: no θ⁻)", flush=True)
+            print("evaluating the slots, round-robin (no one network to evaluate)", flush=True)
         summary = final_evaluation(run_dir.path, network, cfg)
         print(json.dumps(summary))
     run_dir.close()

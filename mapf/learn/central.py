@@ -90,6 +90,9 @@ class CentralTeam:
 
     def network(self) -> torch.Tensor:
         """The network evaluation drives bodies with: the lead network itself."""
+        return self.target_flat()
+
+    def target_flat(self) -> torch.Tensor:
         return self.theta.detach().cpu().clone()
 
     def state_dict(self) -> dict[str, Any]:

@@ -12,8 +12,9 @@ from mapf.world.grid import CommitRule
 # What trains the team (issue 18): the paper's MAPF-DQN, or one of its baselines on the same
 # world, protocol and budget. "independent": every slot with its own replay and its own
 # periodically copied target (nothing shared); "centralised": one lead network (a 3×3
-# convolution over each teammate's view, then fully connected) acts for every teammate.
-Method = Literal["mapf-dqn", "independent", "centralised"]
+# convolution over each teammate's view, then fully connected) acts for every teammate;
+# "maddpg": discrete MADDPG, an actor and a critic of the M nearest teammates per slot.
+Method = Literal["mapf-dqn", "independent", "centralised", "maddpg"]
 METHODS: tuple[str, ...] = get_args(Method)
 
 
@@ -31,6 +32,8 @@ class TrainConfig(BaseModel):
     mean_target: bool = True
     common_init: bool = True
     conv_filters: int = Field(16, ge=1)  # the centralised net's 3×3 maps
+    maddpg_neighbours: int = Field(3, ge=0)  # teammates a MADDPG critic sees (M)
+    maddpg_tau: float = Field(0.01, gt=0, le=1)  # MADDPG's soft target updates
     # World and domain randomisation: the grid side is drawn per episode from [size_min, size_max].
     k: int = Field(4, ge=1, le=16)
     size_min: int = Field(20, ge=4)
@@ -140,6 +143,11 @@ class TrainConfig(BaseModel):
     def slot_replays(self) -> bool:
         """Each slot learns from the bodies it drove only (no central replay)."""
         return self.method == "independent" or not self.central_replay
+
+    @property
+    def evaluates_slots(self) -> bool:
+        """No one network to evaluate: the slots (or actors) drive the bodies round-robin."""
+        return self.own_targets or self.method == "maddpg"
 
     @property
     def own_targets(self) -> bool:

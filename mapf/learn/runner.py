@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import copy
 import math
 import pickle
 import shutil
@@ -13,15 +12,15 @@ import numpy as np
 import torch
 
 from mapf.learn.acting import PendingTransitions, round_robin_slots
-from mapf.learn.central import CentralTeam
 from mapf.learn.convnet import ConvSpec
 from mapf.learn.ensemble import NetSpec
 from mapf.learn.evaluate import Network
+from mapf.learn.maddpg_data import JointReplay, joint_batch, nearest_teammates
+from mapf.learn.methods import load_replay, make_replay, make_team
 from mapf.learn.presets import TrainConfig
-from mapf.learn.replay import ReplayTable
+from mapf.learn.replay import ReplayTable, TransitionBatch
 from mapf.learn.schedule import linear_epsilon
 from mapf.learn.slot_replay import SlotReplay
-from mapf.learn.team import SlotTeam
 from mapf.learn.world_setup import (
     feature_count,
     reset_training_episode,
@@ -39,21 +38,6 @@ def net_spec(cfg: TrainConfig) -> NetSpec:
             if cfg.method == "centralised" else None)
     return NetSpec(math.prod(spatial_shape(cfg)) + feature_count(cfg), N_ACTIONS,
                    tuple(cfg.hidden), conv)
-
-
-def make_team(cfg: TrainConfig, spec: NetSpec, device: str = "cpu") -> SlotTeam | CentralTeam:
-    """What learns for the team under `cfg.method`."""
-    if cfg.method == "centralised":
-        return CentralTeam(cfg, spec, device=device)
-    return SlotTeam(cfg, spec, cfg.slots, device=device)
-
-
-def make_replay(cfg: TrainConfig) -> ReplayTable | SlotReplay:
-    """The team's central replay, or one table per slot (`cfg.slot_replays`)."""
-    if cfg.slot_replays:
-        return SlotReplay(cfg.slots, cfg.replay_capacity, spatial_shape(cfg), feature_count(cfg),
-                          seed=cfg.seed)
-    return ReplayTable(cfg.replay_capacity, spatial_shape(cfg), feature_count(cfg), seed=cfg.seed)
 
 
 class LocalRunner:
@@ -94,6 +78,21 @@ class LocalRunner:
         if self.env_steps % self.cfg.target_every == 0:
             self.team.average_target(self.env_steps // self.cfg.target_every)
 
+    def _neighbours(self) -> np.ndarray | None:
+        """MADDPG: each body's nearest teammates now (its critic sees them); else None."""
+        if self.cfg.method != "maddpg":
+            return None
+        return nearest_teammates(self.world.positions, self.cfg.maddpg_neighbours)
+
+    def _store(self, batch: TransitionBatch | None, slots: np.ndarray) -> None:
+        """The step's transitions into the replay (a slot's own table if each has one)."""
+        if batch is None:
+            return
+        if isinstance(self.replay, SlotReplay):
+            self.replay.insert(batch, slots)
+        elif isinstance(self.replay, ReplayTable):
+            self.replay.insert(batch)
+
     def run_episode(self) -> dict[str, Any]:
         """One training episode; returns its metrics."""
         eps = self.epsilon()
@@ -112,17 +111,20 @@ class LocalRunner:
                 slots[active], obs.spatial[active], obs.features[active], eps, self.rng
             )
             pending.hold(active, obs.spatial[active], obs.features[active], actions[active])
+            neighbours = self._neighbours()
             result = self.world.step(actions)
             # Covering every goal ends all futures (terminal); only the step limit bootstraps.
             terminal = result.committed | (result.done and not result.truncated)
-            batch = pending.complete(
-                result.obs.spatial, result.obs.features, result.rewards, terminal
-            )
-            if batch is not None:
-                if isinstance(self.replay, SlotReplay):
-                    self.replay.insert(batch, slots[active])
-                else:
-                    self.replay.insert(batch)
+            if isinstance(self.replay, JointReplay):
+                pending.clear()
+                if active.size and neighbours is not None:
+                    self.replay.insert(joint_batch(
+                        active, neighbours, (obs.spatial, obs.features),
+                        (result.obs.spatial, result.obs.features), actions, slots,
+                        result.rewards, terminal))
+            else:
+                self._store(pending.complete(result.obs.spatial, result.obs.features,
+                                             result.rewards, terminal), slots[active])
             self._after_env_step()
             stats = self._train_after_step()
             if stats:
@@ -185,10 +187,7 @@ class LocalRunner:
         if not (path / "DONE").is_file():
             raise FileNotFoundError(f"no complete checkpoint at {path}")
         self.team.load_state_dict(torch.load(path / "team.pt", map_location=self.team.device))
-        if isinstance(self.replay, SlotReplay):
-            self.replay = SlotReplay.load(path / "replay.npz", self.cfg.slots)
-        else:
-            self.replay = ReplayTable.load(path / "replay.npz")
+        self.replay = load_replay(self.cfg, path / "replay.npz")
         with open(path / "state.pkl", "rb") as fh:
             state = pickle.load(fh)
         self.episode = state["episode"]
@@ -200,11 +199,9 @@ class LocalRunner:
 
     def network(self) -> Network:
         """What evaluation drives bodies with now: θ⁻ (the lead net for centralised), or a
-        copy of the slots for independent targets, which have no one network."""
-        if isinstance(self.team, SlotTeam) and self.cfg.own_targets:
-            return copy.deepcopy(self.team.ensemble).cpu()
-        return self.target_flat()
+        copy of the slots (actors) where there is no one network."""
+        return self.team.network()
 
     def target_flat(self) -> torch.Tensor:
-        """The team's current network for evaluation: θ⁻ (the lead net for centralised)."""
-        return self.team.network()
+        """The team's θ⁻ as a flat vector (the lead net; the slots' mean where no θ⁻)."""
+        return self.team.target_flat()

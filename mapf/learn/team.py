@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 from typing import Any
 
 import numpy as np
@@ -90,8 +91,15 @@ class SlotTeam:
             return
         self.set_target(self.ensemble.mean_flat().detach(), version)
 
-    def network(self) -> torch.Tensor:
-        """The one network evaluation drives bodies with: θ⁻."""
+    def network(self) -> torch.Tensor | SlotEnsemble:
+        """What evaluation drives bodies with: θ⁻, or with own targets (no one network) a
+        copy of the slots."""
+        if self.cfg.own_targets:
+            return copy.deepcopy(self.ensemble).cpu()
+        return self.target_flat()
+
+    def target_flat(self) -> torch.Tensor:
+        """θ⁻ (with own targets, the slots' mean at the last copy: for the record)."""
         return self.learner.target_flat.detach().cpu()
 
     def state_dict(self) -> dict[str, Any]:

@@ -13,6 +13,9 @@ from mapf.learn.central import CentralTeam
 from mapf.learn.convnet import ConvSpec
 from mapf.learn.dqn import SlotBatch, SlotLearner
 from mapf.learn.ensemble import NetSpec, SlotEnsemble, init_flat, q_forward
+from mapf.learn.inputs import to_input
+from mapf.learn.maddpg import MaddpgTeam
+from mapf.learn.maddpg_data import JointBatch, joint_batch, nearest_teammates
 from mapf.learn.presets import TrainConfig, get_preset
 from mapf.learn.replay import TransitionBatch
 from mapf.learn.runner import LocalRunner, net_spec
@@ -138,7 +141,8 @@ def test_ablations_and_methods_check_their_settings() -> None:
 
 
 @pytest.mark.parametrize("kw", [{"method": "independent"}, {"method": "centralised"},
-                                {"central_replay": False}, {"common_init": False}])
+                                {"method": "maddpg"}, {"central_replay": False},
+                                {"common_init": False}])
 def test_every_method_trains_and_resumes_exactly(tmp_path: Path, kw: dict[str, object]) -> None:
     cfg = tiny(**kw)
     straight = LocalRunner(cfg)
@@ -158,3 +162,70 @@ def test_every_method_trains_and_resumes_exactly(tmp_path: Path, kw: dict[str, o
         network, again = network.mean_flat(), again.mean_flat()
     assert isinstance(network, torch.Tensor) and isinstance(again, torch.Tensor)
     torch.testing.assert_close(network, again)
+
+
+def test_nearest_teammates_and_joint_rows_by_hand() -> None:
+    pos = np.array([[0, 0], [0, 3], [0, 1], [5, 5]])
+    assert nearest_teammates(pos, 2).tolist() == [[2, 1], [2, 0], [0, 1], [1, 2]]
+    assert nearest_teammates(pos[:2], 3).tolist() == [[1, -1, -1], [0, -1, -1]]
+    nb = nearest_teammates(pos, 1)
+    spatial = np.arange(4)[:, None] * np.ones((4, 2), bool)
+    features = np.arange(4, dtype=np.float32)[:, None]
+    got = joint_batch(np.array([1, 3]), nb, (spatial, features), (spatial, features + 10),
+                      np.array([0, 1, 2, 3]), np.array([0, 1, 0, 1]),
+                      np.arange(4, dtype=np.float32), np.zeros(4, bool))
+    assert got.actions.tolist() == [[1, 2], [3, 1]] and got.slots.tolist() == [[1, 0], [1, 1]]
+    assert got.next_features[:, :, 0].tolist() == [[11, 12], [13, 11]]
+    assert got.rewards.tolist() == [1, 3] and got.present.all()
+
+
+def test_maddpg_critic_update_by_hand() -> None:
+    """y = r + γ(1−d)·Q′ᵢ(s′, μ′(s′) of every member); the critic's first Adam step moves by
+    lr·g/(|g| + ε); the targets move by τ toward the nets after the update."""
+    cfg = tiny(method="maddpg", grad_clip=None, gamma=0.7, lr=1e-3, slots=2, batch_size=3,
+               maddpg_neighbours=1, maddpg_tau=0.5)
+    spec = net_spec(cfg)
+    team = MaddpgTeam(cfg, spec)
+    rng = np.random.default_rng(0)
+    n, g = team.batch_transitions, 2
+    one = transitions(cfg, n * g)
+    batch = JointBatch(
+        spatial=one.spatial.reshape(n, g, *one.spatial.shape[1:]),
+        features=one.features.reshape(n, g, -1), actions=rng.integers(0, 5, (n, g)),
+        slots=rng.integers(0, 2, (n, g)), present=np.array([[True, s % 2 == 0] for s in range(n)]),
+        rewards=rng.normal(size=n).astype(np.float32), dones=rng.random(n) < 0.3,
+        next_spatial=one.next_spatial.reshape(n, g, *one.spatial.shape[1:]),
+        next_features=one.next_features.reshape(n, g, -1))
+    critics0 = [team.critics.get_slot_flat(i) for i in range(2)]
+    t_actors = [team.target_actors.get_slot_flat(i) for i in range(2)]
+    t_critics = [team.target_critics.get_slot_flat(i) for i in range(2)]
+    x = torch.from_numpy(to_input(batch.spatial.reshape(n * g, *batch.spatial.shape[2:]),
+                                  batch.features.reshape(n * g, -1))).view(n, g, -1)
+    nx = torch.from_numpy(to_input(batch.next_spatial.reshape(n * g, *batch.spatial.shape[2:]),
+                                   batch.next_features.reshape(n * g, -1))).view(n, g, -1)
+    present = torch.from_numpy(batch.present).float()[:, :, None]
+    grads = []
+    for row_slot in range(2):
+        rows = slice(3 * row_slot, 3 * row_slot + 3)
+        next_a = torch.zeros(3, g, 5)
+        for r in range(3):
+            for j in range(g):
+                actor = t_actors[int(batch.slots[rows][r, j])]
+                a = int(q_forward(actor, spec, nx[rows][r, j][None]).argmax())
+                next_a[r, j, a] = float(batch.present[rows][r, j])
+        critic_spec = team.critics.spec
+        q_next = q_forward(t_critics[row_slot], critic_spec,
+                           torch.cat([nx[rows], next_a], 2).flatten(1))[:, 0]
+        y = (torch.from_numpy(batch.rewards[rows])
+             + 0.7 * torch.from_numpy(~batch.dones[rows]) * q_next)
+        onehot = F.one_hot(torch.from_numpy(batch.actions[rows]), 5).float() * present[rows]
+        theta = critics0[row_slot].clone().requires_grad_(True)
+        q = q_forward(theta, critic_spec, torch.cat([x[rows], onehot], 2).flatten(1))[:, 0]
+        (grad,) = torch.autograd.grad(F.huber_loss(q, y.detach()), theta)
+        grads.append(grad)
+    team.train(batch)
+    for i in range(2):
+        want = critics0[i] - 1e-3 * grads[i] / (grads[i].abs() + 1e-8)
+        torch.testing.assert_close(team.critics.get_slot_flat(i), want)
+        torch.testing.assert_close(team.target_critics.get_slot_flat(i),
+                                   0.5 * t_critics[i] + 0.5 * want)
