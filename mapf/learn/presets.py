@@ -31,6 +31,9 @@ class TrainConfig(BaseModel):
     central_replay: bool = True
     mean_target: bool = True
     common_init: bool = True
+    # Teams (the paper's Figs. 5-8): each episode's pattern is split among them in contiguous
+    # parts, each team with its own slots, replay and θ⁻; bodies per team = its goals (+ extra).
+    teams: int = Field(1, ge=1, le=5)
     conv_filters: int = Field(16, ge=1)  # the centralised net's 3×3 maps
     maddpg_neighbours: int = Field(3, ge=0)  # teammates a MADDPG critic sees (M)
     maddpg_tau: float = Field(0.01, gt=0, le=1)  # MADDPG's soft target updates
@@ -171,11 +174,13 @@ PRESETS: dict[str, TrainConfig] = {
     # θ⁻ swung by ±0.1 from one round to the next; decayed, two 30-minute runs side by side
     # (contended: 142 k env steps each) scored 0.84 and 0.91 on `x` at 150×150, where two
     # constant-rate runs with the cores to themselves (263 k and 240 k) scored 0.81 and 0.80.
+    # Staged goals (open goals show once due in the fill order) lifted a 15-minute screen's
+    # mandala from 0.454 to 0.719, dolphin 0.712 -> 0.844, o 0.836 -> 0.906 (docs/learning.md).
     "small": TrainConfig(
         name="small", k=5, size_min=16, size_max=48, goals_min=4, goals_max=200, max_steps=100,
         density_min=0.02, density_max=0.06, extra_agents_max=0.2, steps_per_side=3.0,
         shallow_commit_penalty=2.0, far_scales=(11, 33), enclosure_fraction=0.3,
-        inner_goals=True, fill_order_penalty=5.0,
+        inner_goals=True, fill_order_penalty=5.0, staged_goals=True,
         eval_size=24, slots=8, hidden=(128, 128), lr=5e-4, lr_end=5e-5,
         lr_decay_updates=110_000, gamma=0.95, batch_size=32,
         replay_capacity=200_000, min_replay=2_000, target_every=500, eps_start=0.5,

@@ -14,12 +14,13 @@ import numpy as np
 from mapf.learn.presets import TrainConfig
 from mapf.world.grid import GridWorld, Observation, WorldConfig, n_channels, n_features
 from mapf.world.patterns import enclosed_pattern, random_pattern
+from mapf.world.teams import split_among_teams
 
 
 def world_config(cfg: TrainConfig, max_steps: int | None = None) -> WorldConfig:
     """The world a preset trains in (one team)."""
     return WorldConfig(
-        k=cfg.k, n_teams=1, max_steps=max_steps or cfg.max_steps, commit_on=cfg.commit_on,
+        k=cfg.k, n_teams=cfg.teams, max_steps=max_steps or cfg.max_steps, commit_on=cfg.commit_on,
         shallow_commit_penalty=cfg.shallow_commit_penalty,
         fill_order_penalty=cfg.fill_order_penalty, **view_fields(cfg),
     )
@@ -38,17 +39,17 @@ def feature_count(cfg: TrainConfig) -> int:
 
 
 def spatial_shape(cfg: TrainConfig) -> tuple[int, int, int, int]:
-    """One observation's view: (frames t−1 and t, channels of one team, 2k+1, 2k+1)."""
+    """One observation's view: (frames t−1 and t, channels for the run's teams, 2k+1, 2k+1)."""
     side = 2 * cfg.k + 1
-    return (2, n_channels(1), side, side)
+    return (2, n_channels(cfg.teams), side, side)
 
 
 @dataclass(frozen=True)
 class EpisodeLayout:
     """One training episode's draw: the goals, how many bodies, how many steps."""
 
-    goals: np.ndarray  # bool (side, side)
-    n_agents: int
+    goals: np.ndarray  # bool (side, side); int64 goal teams (-1 none) with several teams
+    n_agents: int | tuple[int, ...]  # one count per team with several teams
     max_steps: int
 
 
@@ -72,7 +73,13 @@ def sample_training_episode(cfg: TrainConfig, rng: np.random.Generator) -> Episo
     extra = rng.uniform(low, high) if high > low else low
     n_agents = min(int(round(n_goals * (1.0 + extra))), size * size)
     steps = max(cfg.max_steps, int(round(cfg.steps_per_side * size)))
-    return EpisodeLayout(goals=goals, n_agents=max(n_agents, 1), max_steps=steps)
+    if cfg.teams == 1:  # no draw: one-team runs keep their random streams
+        return EpisodeLayout(goals=goals, n_agents=max(n_agents, 1), max_steps=steps)
+    goal_team = split_among_teams(goals, cfg.teams, float(rng.uniform(0, 2 * np.pi)))
+    per_team = np.bincount(goal_team[goal_team >= 0], minlength=cfg.teams)
+    counts = np.maximum(np.round(per_team * n_agents / max(n_goals, 1)), 1).astype(int)
+    return EpisodeLayout(goals=goal_team, n_agents=tuple(int(c) for c in counts),
+                         max_steps=steps)
 
 
 def _canvas_side(size: int, extent_min: float, rng: np.random.Generator) -> int:

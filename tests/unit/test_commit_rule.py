@@ -199,6 +199,7 @@ def test_training_draws_scale_density_bodies_and_length() -> None:
         n_goals = int(layout.goals.sum())
         assert 20 <= side <= 40
         assert 0.02 * side * side - 1 <= n_goals <= 0.05 * side * side + 1
+        assert isinstance(layout.n_agents, int)
         assert n_goals <= layout.n_agents <= round(1.5 * n_goals)
         assert layout.max_steps == max(cfg.max_steps, round(3.0 * side))
 

@@ -80,8 +80,9 @@ def test_staging_changes_what_is_seen_only() -> None:
     assert np.allclose(obs[1].features[:, 8], shown / 25)
 
 
-def test_staged_goals_is_a_view_field_off_by_default() -> None:
-    assert WorldConfig().staged_goals is False and get_preset("small").staged_goals is False
+def test_staged_goals_is_a_view_field_off_by_default_on_in_small() -> None:
+    assert WorldConfig().staged_goals is False and get_preset("tiny").staged_goals is False
+    assert get_preset("small").staged_goals  # measured: docs/learning.md
     cfg = get_preset("tiny").model_copy(update={"staged_goals": True})
     assert view_fields(cfg)["staged_goals"] is True and world_config(cfg).staged_goals
     w = ring([(3, 3)], commit_on="enter")  # the rule does not matter to what is shown
