@@ -46,6 +46,9 @@ def add_parser(sub: Any) -> None:
                    help="view radius (baselines without RUN_DIR)")
     p.add_argument("--commit-on", choices=COMMIT_RULES, default=None,
                    help="commit rule (default: the run's own; stay without RUN_DIR)")
+    p.add_argument("--teams", type=positive_int, default=None,
+                   help="split the pattern among this many teams (default: the run's teams, "
+                        "1 without RUN_DIR); a learned team runs only with its own count")
     p.add_argument("--json", type=Path, default=None, help="write the summary here")
     p.add_argument("--target", type=Path, default=None,
                    help="network file for the learned policy (default RUN_DIR/average.pt, "
@@ -77,7 +80,22 @@ def _resolve(args: argparse.Namespace) -> tuple[TrainConfig | None, int, int, in
             raise ValueError(f"{name} must be positive, got {value}")
     if args.agents is not None and args.agents <= 0:
         raise ValueError(f"--agents must be positive, got {args.agents}")
+    teams = eval_teams(args.teams, cfg, own_nets)
+    if args.agents is not None and args.agents < teams:
+        raise ValueError(f"--agents {args.agents}: fewer bodies than --teams {teams}")
     return cfg, size, k, steps
+
+
+def eval_teams(asked: int | None, cfg: TrainConfig | None, own_nets: bool) -> int:
+    """The team count to evaluate with: the one asked for, else the run's; a learned network
+    sees one channel per other team, so it runs only with the count it was trained with."""
+    teams = asked or (cfg.teams if cfg is not None else 1)
+    if own_nets and cfg is not None and teams != cfg.teams:
+        raise ValueError(f"--teams {teams}: this run's networks were trained with {cfg.teams} "
+                         f"team(s) and see that many teams' channels")
+    if not 1 <= teams <= 5:
+        raise ValueError(f"--teams must lie in 1..5, got {teams}")
+    return teams
 
 
 def commit_rule(asked: CommitRule | None, cfg: TrainConfig | None) -> CommitRule:
@@ -110,6 +128,7 @@ def run(args: argparse.Namespace) -> int:
         goals_range=default_goals_range(cfg, size), agents=args.agents, gif=args.gif,
         on_episode=on_episode, commit_on=commit_rule(args.commit_on, cfg),
         view=view_fields(cfg) if cfg is not None else None,
+        teams=eval_teams(args.teams, cfg, args.policy in ("learned", "slots")),
     )
     summary["policy"] = args.policy
     plot = args.plot or (args.json.with_suffix(".png") if args.json else _default_plot(

@@ -18,6 +18,7 @@ from mapf.learn.evaluate import (
     EpisodeResult,
     LearnedPolicy,
     SlotsPolicy,
+    TeamsPolicy,
     mean_curve,
     run_episode,
     summarize,
@@ -29,6 +30,7 @@ from mapf.world.pattern_files import load_pattern_file
 from mapf.world.patterns import random_pattern
 from mapf.world.render import plot_completion, render_frame, save_gif
 from mapf.world.shapes import shape_mask, text_mask
+from mapf.world.teams import split_among_teams, team_counts
 
 HELD_OUT_SEED = 1_000_003  # evaluation patterns come from a stream training never draws from
 
@@ -90,9 +92,9 @@ def load_target(
     return data["flat"], spec, data
 
 
-def load_slots(run_dir: Path, spec: NetSpec, n_slots: int) -> SlotEnsemble:
-    """The team's slot networks from the run's checkpoint."""
-    path = Path(run_dir) / "checkpoint" / "team.pt"
+def load_slots(run_dir: Path, spec: NetSpec, n_slots: int, team: int = 0) -> SlotEnsemble:
+    """A team's slot networks (MADDPG's actors) from the run's checkpoint."""
+    path = Path(run_dir) / "checkpoint" / f"team{team or ''}.pt"
     if not path.is_file():
         raise FileNotFoundError(f"no slot checkpoint in {run_dir} (missing checkpoint/team.pt)")
     ensemble = SlotEnsemble(spec, n_slots, seed=0)
@@ -110,11 +112,16 @@ def make_policy(
         if run_dir is None or cfg is None:
             raise ValueError(f"--policy {name} needs RUN_DIR (or --policy random|greedy|oracle)")
         path = Path(target) if target is not None else default_network(Path(run_dir))
-        flat, spec, _ = load_target(run_dir, path)
+        flat, spec, data = load_target(run_dir, path)
         if name == "slots" or cfg.evaluates_slots:  # independent targets, MADDPG: no θ⁻
             print(f"{name}: the slots of {run_dir}, round-robin", file=sys.stderr)
-            return SlotsPolicy(load_slots(run_dir, spec, cfg.slots))
+            slots = [SlotsPolicy(load_slots(run_dir, spec, cfg.slots, t)) for t in range(cfg.teams)]
+            return slots[0] if cfg.teams == 1 else TeamsPolicy(slots)
         print(f"learned: {path}", file=sys.stderr)
+        team_flats = data.get("team_flats")
+        if cfg.teams > 1 and team_flats:  # each team's bodies by its own θ⁻
+            return TeamsPolicy([LearnedPolicy(f, spec, seed=seed + t)
+                                for t, f in enumerate(team_flats)])
         return LearnedPolicy(flat, spec, seed=seed)
     return make_baseline(name, seed=seed)
 
@@ -134,17 +141,26 @@ def evaluate(
     agents: int | None = None,
     gif: Path | None = None,
     on_episode: Callable[[int, EpisodeResult], None] | None = None,
+    teams: int = 1,
 ) -> tuple[dict[str, Any], list[EpisodeResult]]:
     """Run the protocol; the first episode is recorded to a GIF when asked. `view`: the
-    WorldConfig fields a learned policy's input needs (`world_setup.view_fields`)."""
-    config = WorldConfig(k=k, max_steps=steps, commit_on=commit_on, **(view or {}))
+    WorldConfig fields a learned policy's input needs (`world_setup.view_fields`). With
+    `teams` > 1 each pattern is split among the teams (`split_among_teams`, one fixed
+    direction) and the bodies with it (`team_counts`)."""
+    config = WorldConfig(k=k, max_steps=steps, commit_on=commit_on, n_teams=teams,
+                         **(view or {}))
     world = GridWorld(config, seed=seed)
     results: list[EpisodeResult] = []
     for i, goals in enumerate(pattern.masks(size, episodes, seed, goals_range)):
         if not goals.any():
             raise ValueError(f"pattern {pattern.label} has no goal cells at size {size}")
         record = _recorder(steps) if (gif is not None and i == 0) else None
-        result = run_episode(world, goals, policy, steps, n_agents=agents, record=record)
+        layout: np.ndarray = goals
+        n_agents: int | tuple[int, ...] | None = agents
+        if teams > 1:
+            layout = split_among_teams(goals, teams, 0.0)
+            n_agents = team_counts(layout, teams, agents)
+        result = run_episode(world, layout, policy, steps, n_agents=n_agents, record=record)
         if record is not None and gif is not None:
             save_gif([f for f in result.frames if f is not None], gif)
             result.frames = []
@@ -153,7 +169,7 @@ def evaluate(
             on_episode(i, result)
     summary = summarize(results)
     summary.update({"pattern": pattern.label, "size": size, "k": k, "steps": steps, "seed": seed,
-                    "commit_on": commit_on})
+                    "commit_on": commit_on, "teams": teams})
     return summary, results
 
 

@@ -16,7 +16,9 @@ from mapf.learn.world_setup import view_fields
 from mapf.world.baselines import GreedyPolicy, Policy, RandomPolicy
 
 
-def final_evaluation(run_dir: Path, network: Network, cfg: TrainConfig) -> dict[str, Any]:
+def final_evaluation(
+    run_dir: Path, network: Network | list[Network], cfg: TrainConfig
+) -> dict[str, Any]:
     """The learned network (θ̄, θ⁻ or the slots: `policy_of`) and random walk on the same
     held-out patterns; summary, plots and a GIF."""
     out = Path(run_dir) / "eval"
@@ -35,7 +37,8 @@ def final_evaluation(run_dir: Path, network: Network, cfg: TrainConfig) -> dict[
             gif = out / f"{label}.gif" if name == "learned" else None
             s, results = evaluate(policy, pattern, size=size, k=cfg.k, steps=steps,
                                   episodes=episodes, seed=0, goals_range=goals, gif=gif,
-                                  commit_on=cfg.commit_on, view=view_fields(cfg))
+                                  commit_on=cfg.commit_on, view=view_fields(cfg),
+                                  teams=cfg.teams)
             summary[f"{label}/{name}"] = s
             curves[name] = results
         write_plot(curves, steps, out / f"{label}_completion.png", f"{label} {size}x{size}")

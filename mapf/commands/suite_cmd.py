@@ -70,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
                 policy, PatternSpec(shape=shape), size=args.size, k=cfg.k, steps=args.steps,
                 episodes=args.episodes, seed=args.seed,
                 goals_range=default_goals_range(cfg, args.size), agents=agents.get(shape),
-                gif=gif, commit_on=rule, view=view_fields(cfg),
+                gif=gif, commit_on=rule, view=view_fields(cfg), teams=cfg.teams,
             )
             table.setdefault(shape, {})[name] = summary
             print(f"{shape:8s} {name:8s} completion {summary['completion']:.3f} "

@@ -42,8 +42,9 @@ class RunAverage:
     kept in RUN/average.pt, which a resumed run (`resume`) continues and a new one replaces."""
 
     def __init__(self, cfg: TrainConfig, run_dir: Path, spec: NetSpec, resume: bool) -> None:
-        # Independent targets and MADDPG have no θ⁻ to average (their slots are evaluated instead).
-        self.start = None if cfg.evaluates_slots else cfg.target_average_from
+        # Independent targets and MADDPG have no θ⁻ to average (their slots are evaluated
+        # instead); with several teams each team's own θ⁻ is evaluated.
+        self.start = None if cfg.evaluates_slots or cfg.teams > 1 else cfg.target_average_from
         self.path = Path(run_dir) / AVERAGE
         self.spec, self.k = spec, cfg.k
         self.average = TailAverage()

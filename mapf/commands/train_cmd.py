@@ -20,6 +20,7 @@ from mapf.commands.final_eval import final_evaluation
 from mapf.commands.progress import Progress
 from mapf.commands.targets import TARGET, RunAverage, run_fraction, write_network
 from mapf.commands.zero_shot import ProbeClock, ZeroShotProbe
+from mapf.learn.evaluate import Network
 from mapf.learn.presets import METHODS, TrainConfig, get_preset
 from mapf.learn.runner import LocalRunner
 from mapf.rundir import RunDir, load_settings
@@ -117,8 +118,11 @@ def run(args: argparse.Namespace) -> int:
     average = RunAverage(cfg, run_dir.path, runner.spec, resume=bool(args.resume))
     train_loop(runner, run_dir, args.minutes, args.zero_shot_every, average)
     if not args.no_eval:
-        network = runner.network()
-        if isinstance(network, torch.Tensor):
+        network: Network | list[Network] = runner.network()
+        if cfg.teams > 1:
+            print(f"evaluating each of the {cfg.teams} teams' own θ⁻", flush=True)
+            network = runner.networks()
+        elif isinstance(network, torch.Tensor):
             print(f"evaluating {average.describe()}", flush=True)
             network = average.network(network)
         else:
@@ -181,7 +185,7 @@ def train_loop(
 def log_probe(runner: LocalRunner, run_dir: RunDir, probe: ZeroShotProbe, start: float) -> None:
     """One zero-shot record (θ⁻ as it is now) in metrics.jsonl and TensorBoard, and a line."""
     record = probe.record(
-        runner.network(), runner.cfg, episode=runner.episode, env_steps=runner.env_steps,
+        runner.networks(), runner.cfg, episode=runner.episode, env_steps=runner.env_steps,
         wall_s=time.monotonic() - start, target_version=runner.team.target_version,
     )
     # θ⁻ as probed, so any point of the curve can be evaluated later (`--target`).
@@ -199,5 +203,9 @@ def save(runner: LocalRunner, run_dir: RunDir, average: RunAverage) -> None:
 
 def save_target(path: Path, runner: LocalRunner, name: str = TARGET) -> None:
     """θ⁻ with its network shape: everything `mapf eval` needs (atomically, as `name`)."""
+    # With several teams, team 0's θ⁻ leads (as `flat`) and every team's follows.
+    teams = ({"team_flats": [unit.team.target_flat() for unit in runner.units]}
+             if runner.cfg.teams > 1 else {})
     write_network(path / name, runner.target_flat(), runner.spec,
-                  version=runner.team.target_version, k=runner.cfg.k, env_steps=runner.env_steps)
+                  version=runner.team.target_version, k=runner.cfg.k, env_steps=runner.env_steps,
+                  **teams)

@@ -35,16 +35,16 @@ class ZeroShotProbe:
         return evaluate(
             policy, PatternSpec(shape=self.shape), size=self.size, k=cfg.k, steps=self.steps,
             episodes=self.episodes, seed=0, goals_range=(1, 1), agents=self.agents,
-            commit_on=cfg.commit_on, view=view_fields(cfg),
+            commit_on=cfg.commit_on, view=view_fields(cfg), teams=cfg.teams,
         )
 
-    def learned(self, network: Network, cfg: TrainConfig) -> dict[str, Any]:
+    def learned(self, network: Network | list[Network], cfg: TrainConfig) -> dict[str, Any]:
         """The network's summary on this probe (θ⁻, or the slots of independent learners)."""
         summary, _ = self.run(policy_of(network, net_spec(cfg)), cfg)
         return summary
 
     def record(
-        self, network: Network, cfg: TrainConfig, **context: Any
+        self, network: Network | list[Network], cfg: TrainConfig, **context: Any
     ) -> dict[str, Any]:
         """One metrics.jsonl / TensorBoard record: `context` (episode, env_steps, wall_s, …)
         and `zero_shot/x150/completion` and `…/steps_to_85` of θ⁻ as it is now."""

@@ -48,13 +48,13 @@ class PendingTransitions:
     """Keeps s and a of the bodies that acted; the next observation completes the transition."""
 
     def __init__(self) -> None:
+        self.clear()
+
+    def clear(self) -> None:
         self.bodies = np.zeros(0, dtype=np.int64)
         self.spatial: np.ndarray | None = None
         self.features: np.ndarray | None = None
         self.actions = np.zeros(0, dtype=np.int64)
-
-    def clear(self) -> None:
-        self.__init__()  # type: ignore[misc]
 
     def hold(
         self, bodies: np.ndarray, spatial: np.ndarray, features: np.ndarray, actions: np.ndarray

@@ -45,11 +45,39 @@ class LearnedPolicy:
 Network = torch.Tensor | SlotEnsemble
 
 
-def policy_of(network: Network, spec: NetSpec) -> LearnedPolicy | SlotsPolicy:
-    """The greedy policy of `network`."""
+def policy_of(network: Network | Sequence[Network], spec: NetSpec) -> Policy:
+    """The greedy policy of `network`; given one network per team, each team's bodies are
+    driven by their own team's."""
     if isinstance(network, SlotEnsemble):
         return SlotsPolicy(network)
-    return LearnedPolicy(network, spec)
+    if isinstance(network, torch.Tensor):
+        return LearnedPolicy(network, spec)
+    if len(network) == 1:
+        return policy_of(network[0], spec)
+    return TeamsPolicy([policy_of(n, spec) for n in network])
+
+
+class TeamsPolicy:
+    """Team t's bodies act by `policies[t]` on their own observations (multi-team runs)."""
+
+    def __init__(self, policies: Sequence[Policy]) -> None:
+        self.policies = list(policies)
+
+    def reset(self, world: GridWorld) -> None:
+        if world.config.n_teams != len(self.policies):
+            raise ValueError(f"{len(self.policies)} teams' networks for a world of "
+                             f"{world.config.n_teams} teams")
+        for policy in self.policies:
+            policy.reset(world)
+
+    def act(self, world: GridWorld, obs: Observation) -> np.ndarray:
+        actions = np.zeros(world.n_agents, dtype=np.int64)
+        for team, policy in enumerate(self.policies):  # a loop over teams
+            mine = np.flatnonzero(world.teams == team)
+            if mine.size:
+                part = Observation(spatial=obs.spatial[mine], features=obs.features[mine])
+                actions[mine] = policy.act(world, part)
+        return actions
 
 
 class SlotsPolicy:
@@ -64,7 +92,7 @@ class SlotsPolicy:
     @torch.no_grad()
     def act(self, world: GridWorld, obs: Observation) -> np.ndarray:
         x = torch.from_numpy(to_input(obs.spatial, obs.features)).to(self.ensemble.device)
-        slots = round_robin_slots(world.n_agents, self.ensemble.n_slots)
+        slots = round_robin_slots(x.shape[0], self.ensemble.n_slots)
         q = self.ensemble.act_values(slots, x)
         return q.argmax(dim=1).cpu().numpy().astype(np.int64)
 
@@ -82,6 +110,7 @@ class EpisodeResult:
     n_agents: int
     n_goals: int
     frames: list[Any] = field(default_factory=list)
+    team_completion: list[float] = field(default_factory=list)  # per team, at the end
 
     @property
     def success(self) -> bool:
@@ -128,6 +157,7 @@ def run_episode(
         n_agents=world.n_agents,
         n_goals=int((world.goal_team >= 0).sum()),
         frames=frames,
+        team_completion=[float(c) for c in world.team_completion()],
     )
 
 
@@ -155,6 +185,7 @@ def summarize(results: Sequence[EpisodeResult]) -> dict[str, Any]:
         "reward_per_agent": float(np.mean([r.reward_per_agent for r in results])),
         "agents": float(np.mean([r.n_agents for r in results])),
         "goals": float(np.mean([r.n_goals for r in results])),
+        "team_completion": [float(c) for c in np.mean([r.team_completion for r in results], 0)],
     }
 
 

@@ -23,3 +23,16 @@ def split_among_teams(goals: np.ndarray, n_teams: int, angle: float) -> np.ndarr
     team[order] = np.arange(rows.size) * n_teams // max(rows.size, 1)
     out[rows, cols] = team
     return out
+
+
+def team_counts(goal_team: np.ndarray, n_teams: int, agents: int | None) -> tuple[int, ...]:
+    """Bodies per team: one per goal of the team, or `agents` shared in proportion to the
+    teams' goals (largest remainders first, at least one a team)."""
+    goals = np.bincount(goal_team[goal_team >= 0], minlength=n_teams)
+    if agents is None:
+        return tuple(int(g) for g in goals)
+    share = goals / max(int(goals.sum()), 1) * agents
+    counts = np.floor(share).astype(np.int64)
+    rest = agents - int(counts.sum())
+    counts[np.argsort(counts - share, kind="stable")[:rest]] += 1
+    return tuple(int(c) for c in np.maximum(counts, 1))

@@ -142,7 +142,7 @@ def test_ablations_and_methods_check_their_settings() -> None:
 
 @pytest.mark.parametrize("kw", [{"method": "independent"}, {"method": "centralised"},
                                 {"method": "maddpg"}, {"central_replay": False},
-                                {"common_init": False}])
+                                {"common_init": False}, {"teams": 2}])
 def test_every_method_trains_and_resumes_exactly(tmp_path: Path, kw: dict[str, object]) -> None:
     cfg = tiny(**kw)
     straight = LocalRunner(cfg)
