@@ -165,6 +165,9 @@ def run_config(
         if cfg.method != "mapf-dqn" or cfg.slot_replays or cfg.own_targets or not cfg.common_init:
             raise ValueError(f"method {cfg.method!r} and the ablations train in process only: "
                              "use `mapf train --local --method …` (the services run mapf-dqn)")
+        if cfg.teams > 1:
+            raise ValueError(f"teams={cfg.teams}: several teams train in process only so far "
+                             "(`mapf train --local --set teams=N`); the services run one team")
         out = args.out or Path("runs") / f"{cfg.name}-up-{time.strftime('%Y%m%d-%H%M%S')}"
         return base, cfg, Path(out), None
     out = Path(args.resume)

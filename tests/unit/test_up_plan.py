@@ -94,6 +94,7 @@ def test_plan_gives_each_agent_worker_its_own_cores(
     (["--listen", "tcp/127.0.0.1:0"], "give a port"),
     (["--set", "method=centralised", "--set", "k=2"], "train in process only"),
     (["--set", "central_replay=false"], "train in process only"),
+    (["--set", "teams=2"], "in process only so far"),
 ])
 # Counts below 1 stop at parse time (tests/unit/test_cli_errors.py); these need the plan.
 def test_bad_arguments_are_refused_before_anything_starts(
