@@ -58,6 +58,8 @@ def scaled(args: list[str]) -> list[str]:
             out[i + 1] = str(min(int(out[i + 1]), 32))
     if out[0] in ("train", "up") and "--zero-shot-every" not in out:
         out += ["--zero-shot-every", "0.05"]  # a probe, and a θ⁻ snapshot, within the run
+    if out[0] == "train" and "--method" in out and "--no-eval" not in out:
+        out += ["--no-eval"]  # the final evaluation is the plain runs' code; keep the test short
     if out[0] in ("eval", "suite") and "--episodes" not in out:
         out += ["--episodes", "1"]
     if out[0] == "suite":
