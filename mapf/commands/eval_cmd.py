@@ -60,8 +60,8 @@ def add_parser(sub: Any) -> None:
     p.set_defaults(func=run)
 
 
-def _resolve(args: argparse.Namespace) -> tuple[TrainConfig | None, int, int, int]:
-    """Run config and the size / k / steps the protocol uses."""
+def _resolve(args: argparse.Namespace) -> tuple[TrainConfig | None, int, int, int, int]:
+    """Run config and the size / k / steps / teams the protocol uses."""
     cfg = load_settings(args.run_dir) if args.run_dir else None
     if cfg is None and args.policy in ("learned", "slots"):
         raise ValueError(f"--policy {args.policy} needs RUN_DIR (or --policy random|greedy|oracle)")
@@ -83,7 +83,7 @@ def _resolve(args: argparse.Namespace) -> tuple[TrainConfig | None, int, int, in
     teams = eval_teams(args.teams, cfg, own_nets)
     if args.agents is not None and args.agents < teams:
         raise ValueError(f"--agents {args.agents}: fewer bodies than --teams {teams}")
-    return cfg, size, k, steps
+    return cfg, size, k, steps, teams
 
 
 def eval_teams(asked: int | None, cfg: TrainConfig | None, own_nets: bool) -> int:
@@ -113,7 +113,7 @@ def _default_plot(run_dir: Path | None, stem: str) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
-    cfg, size, k, steps = _resolve(args)
+    cfg, size, k, steps, teams = _resolve(args)
     pattern = PatternSpec(shape=args.shape, text=args.text, file=args.pattern_file)
     fixed = pattern.label != "random"
     episodes = args.episodes or (3 if fixed else (cfg.eval_episodes if cfg else 100))
@@ -128,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
         goals_range=default_goals_range(cfg, size), agents=args.agents, gif=args.gif,
         on_episode=on_episode, commit_on=commit_rule(args.commit_on, cfg),
         view=view_fields(cfg) if cfg is not None else None,
-        teams=eval_teams(args.teams, cfg, args.policy in ("learned", "slots")),
+        teams=teams,
     )
     summary["policy"] = args.policy
     plot = args.plot or (args.json.with_suffix(".png") if args.json else _default_plot(

@@ -96,7 +96,7 @@ def load_slots(run_dir: Path, spec: NetSpec, n_slots: int, team: int = 0) -> Slo
     """A team's slot networks (MADDPG's actors) from the run's checkpoint."""
     path = Path(run_dir) / "checkpoint" / f"team{team or ''}.pt"
     if not path.is_file():
-        raise FileNotFoundError(f"no slot checkpoint in {run_dir} (missing checkpoint/team.pt)")
+        raise FileNotFoundError(f"no slot checkpoint in {run_dir} (missing {path})")
     ensemble = SlotEnsemble(spec, n_slots, seed=0)
     ensemble.load_state_dict(torch.load(path, map_location="cpu")["ensemble"])
     return ensemble

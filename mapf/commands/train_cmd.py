@@ -40,7 +40,7 @@ def add_parser(sub: Any) -> None:
                         "run goes on to the preset's episode count)")
     p.add_argument("--method", choices=METHODS, default=None,
                    help="what learns: mapf-dqn (the paper's, default), or a baseline on the "
-                        "same world and budget: independent | centralised")
+                        "same world and budget: independent | centralised | maddpg")
     p.add_argument("--seed", type=non_negative_int, default=None)
     p.add_argument("--episodes", type=positive_int, default=None,
                    help="override the preset's episode count")
@@ -118,11 +118,10 @@ def run(args: argparse.Namespace) -> int:
     average = RunAverage(cfg, run_dir.path, runner.spec, resume=bool(args.resume))
     train_loop(runner, run_dir, args.minutes, args.zero_shot_every, average)
     if not args.no_eval:
-        network: Network | list[Network] = runner.network()
+        network: Network | list[Network] = runner.networks()
         if cfg.teams > 1:
             print(f"evaluating each of the {cfg.teams} teams' own θ⁻", flush=True)
-            network = runner.networks()
-        elif isinstance(network, torch.Tensor):
+        elif isinstance(network := runner.network(), torch.Tensor):
             print(f"evaluating {average.describe()}", flush=True)
             network = average.network(network)
         else:

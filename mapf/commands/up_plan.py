@@ -162,7 +162,7 @@ def run_config(
     if args.resume is None:
         base = get_preset(args.preset or "small")
         cfg = apply_overrides(base, args.set, seed=args.seed, episodes=args.episodes)
-        if cfg.method != "mapf-dqn" or cfg.slot_replays or cfg.own_targets or not cfg.common_init:
+        if cfg.method != "mapf-dqn" or cfg.ablated:
             raise ValueError(f"method {cfg.method!r} and the ablations train in process only: "
                              "use `mapf train --local --method …` (the services run mapf-dqn)")
         if cfg.teams > 1:

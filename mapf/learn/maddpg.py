@@ -10,12 +10,12 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from mapf.learn.acting import epsilon_greedy
 from mapf.learn.ensemble import NetSpec, SlotEnsemble
 from mapf.learn.inputs import to_input
 from mapf.learn.maddpg_data import JointBatch
 from mapf.learn.presets import TrainConfig
 from mapf.learn.schedule import linear_lr
+from mapf.learn.team import ensemble_act
 
 LOGIT_PENALTY = 1e-3  # MADDPG's reference code: keeps the actor's logits from running away
 
@@ -56,10 +56,7 @@ class MaddpgTeam:
         self, slots: np.ndarray, spatial: np.ndarray, features: np.ndarray, eps: float,
         rng: np.random.Generator,
     ) -> np.ndarray:
-        if slots.size == 0:
-            return np.zeros(0, dtype=np.int64)
-        x = torch.from_numpy(to_input(spatial, features)).to(self.device)
-        return epsilon_greedy(self.actors.act_values(slots, x), eps, rng)
+        return ensemble_act(self.actors, slots, spatial, features, eps, rng)
 
     def _inputs(self, spatial: np.ndarray, features: np.ndarray) -> torch.Tensor:
         """(S, B, 1+M, D) network inputs of a slot-major joint batch."""

@@ -127,8 +127,7 @@ class TrainConfig(BaseModel):
         if self.density_max is not None and self.density_min > self.density_max:
             raise ValueError(f"density_min ({self.density_min}) > density_max ({self.density_max})")
         check_scales(self.far_scales)
-        ablated = not (self.central_replay and self.mean_target and self.common_init)
-        if ablated and self.method != "mapf-dqn":
+        if self.ablated and self.method != "mapf-dqn":
             raise ValueError(f"central_replay, mean_target and common_init ablate mapf-dqn; "
                              f"method {self.method!r} sets its own")
         if self.method == "centralised" and self.k < 2:
@@ -141,6 +140,12 @@ class TrainConfig(BaseModel):
         if self.goals_max > self.size_max * self.size_max // 2:
             raise ValueError(f"goals_max ({self.goals_max}) too large for size_max {self.size_max}")
         return self
+
+    @property
+    def ablated(self) -> bool:
+        """One of the paper's components is switched off (central replay, θ⁻ = the slots'
+        mean, the common start)."""
+        return not (self.central_replay and self.mean_target and self.common_init)
 
     @property
     def slot_replays(self) -> bool:

@@ -17,6 +17,19 @@ from mapf.learn.replay import TransitionBatch
 from mapf.learn.schedule import linear_lr
 
 
+def ensemble_act(
+    ensemble: SlotEnsemble, slots: np.ndarray, spatial: np.ndarray, features: np.ndarray,
+    eps: float, rng: np.random.Generator,
+) -> np.ndarray:
+    """ε-greedy actions for bodies, each through its own slot's network, in one batched op
+    (on the Q-values of DQN slots, on the logits of MADDPG's actors)."""
+    if slots.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    x = torch.from_numpy(to_input(spatial, features)).to(ensemble.device)
+    q = ensemble.act_values(slots, x)  # slot ids stay numpy: act_values groups on the host
+    return epsilon_greedy(q, eps, rng)
+
+
 class SlotTeam:
     """Slots acting for bodies and learning from a shared replay; used by every runner."""
 
@@ -56,12 +69,8 @@ class SlotTeam:
         eps: float,
         rng: np.random.Generator,
     ) -> np.ndarray:
-        """ε-greedy actions for bodies, each through its own slot's network, in one batched op."""
-        if slots.size == 0:
-            return np.zeros(0, dtype=np.int64)
-        x = torch.from_numpy(to_input(spatial, features)).to(self.device)
-        q = self.ensemble.act_values(slots, x)  # slot ids stay numpy: act_values groups on the host
-        return epsilon_greedy(q, eps, rng)
+        """ε-greedy actions for bodies, each through its own slot's network."""
+        return ensemble_act(self.ensemble, slots, spatial, features, eps, rng)
 
     def train(self, batch: TransitionBatch) -> dict[str, float]:
         """One gradient step for every slot; `batch` holds n_slots × batch_size transitions."""

@@ -14,7 +14,7 @@ import numpy as np
 from mapf.learn.presets import TrainConfig
 from mapf.world.grid import GridWorld, Observation, WorldConfig, n_channels, n_features
 from mapf.world.patterns import enclosed_pattern, random_pattern
-from mapf.world.teams import split_among_teams
+from mapf.world.teams import split_among_teams, team_counts
 
 
 def world_config(cfg: TrainConfig, max_steps: int | None = None) -> WorldConfig:
@@ -76,9 +76,7 @@ def sample_training_episode(cfg: TrainConfig, rng: np.random.Generator) -> Episo
     if cfg.teams == 1:  # no draw: one-team runs keep their random streams
         return EpisodeLayout(goals=goals, n_agents=max(n_agents, 1), max_steps=steps)
     goal_team = split_among_teams(goals, cfg.teams, float(rng.uniform(0, 2 * np.pi)))
-    per_team = np.bincount(goal_team[goal_team >= 0], minlength=cfg.teams)
-    counts = np.maximum(np.round(per_team * n_agents / max(n_goals, 1)), 1).astype(int)
-    return EpisodeLayout(goals=goal_team, n_agents=tuple(int(c) for c in counts),
+    return EpisodeLayout(goals=goal_team, n_agents=team_counts(goal_team, cfg.teams, n_agents),
                          max_steps=steps)
 
 

@@ -295,11 +295,7 @@ class GridWorld:
             self._n_covered += int(fresh.size)
             if cfg.shallow_commit_penalty and self._stay_commits:
                 rewards[fresh] -= cfg.shallow_commit_penalty * self._shallow(fresh)
-            if cfg.staged_goals:  # only the goals in view leave it
-                seen = fresh[self._shown_flat[cells[fresh]]]
-                self._obs.hide_goals(cells[seen], self._teams[seen])
-                self._shown_flat[cells[fresh]] = False
-            else:
+            if not cfg.staged_goals:  # staged: `_restage` below takes them out of view
                 self._obs.hide_goals(cells[fresh], self._teams[fresh])
             if cfg.committed_as_wall:
                 self._obs.mark_walls(cells[fresh])
