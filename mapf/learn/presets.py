@@ -51,6 +51,8 @@ class TrainConfig(BaseModel):
     far_depth: bool = False  # with the far view: how much deeper each block's open goals lie
     # Staged goals (WorldConfig.staged_goals): open goals show only once due in the fill order.
     staged_goals: bool = False
+    # With both: the far view also shows the open goals not yet due (WorldConfig.far_pending).
+    far_pending: bool = False
     # Committed agents show in the window's wall channel too (WorldConfig.committed_as_wall).
     committed_as_wall: bool = False
     # DESIGN §3: commit by choosing STAY on an uncovered own goal ("stay", the paper's), or on
@@ -127,6 +129,8 @@ class TrainConfig(BaseModel):
         if self.density_max is not None and self.density_min > self.density_max:
             raise ValueError(f"density_min ({self.density_min}) > density_max ({self.density_max})")
         check_scales(self.far_scales)
+        if self.far_pending and not (self.far_scales and self.staged_goals):
+            raise ValueError("far_pending needs far_scales and staged_goals")
         if self.ablated and self.method != "mapf-dqn":
             raise ValueError(f"central_replay, mean_target and common_init ablate mapf-dqn; "
                              f"method {self.method!r} sets its own")

@@ -30,7 +30,8 @@ def view_fields(cfg: TrainConfig) -> dict[str, Any]:
     """The WorldConfig fields that shape what a preset's network sees: every world a θ⁻ of
     this preset acts in (training, evaluation, the probe) must be built with them."""
     return {"far_scales": cfg.far_scales, "committed_as_wall": cfg.committed_as_wall,
-            "far_depth": cfg.far_depth, "staged_goals": cfg.staged_goals}
+            "far_depth": cfg.far_depth, "staged_goals": cfg.staged_goals,
+            "far_pending": cfg.far_pending}
 
 
 def feature_count(cfg: TrainConfig) -> int:

@@ -76,10 +76,34 @@ def far_view(
     out = np.empty((n, far_features(len(scales))), dtype=np.float32)
     for i, s in enumerate(scales):  # a loop over scales (one or two), vectorised over agents
         corners = _corners(goal_table.shape, rows, cols, s)
-        base, area = i * PER_SCALE, float(s * s)
-        out[:, base:base + 9] = np.sqrt(block_sums(goal_table, corners).reshape(n, 9) / area)
-        out[:, base + 9:base + PER_SCALE] = np.sqrt(
-            block_sums(agent_table, corners).reshape(n, 9) / area)
+        base = i * PER_SCALE
+        out[:, base:base + 9] = _densities(goal_table, corners, s)
+        out[:, base + 9:base + PER_SCALE] = _densities(agent_table, corners, s)
+    return out
+
+
+def _densities(table: np.ndarray, corners: np.ndarray, s: int) -> np.ndarray:
+    """float (n, 9): √ of the share of each block of side s that `table` counts."""
+    return np.sqrt(block_sums(table, corners).reshape(corners.shape[1], 9) / float(s * s))
+
+
+def pending_features(n_scales: int) -> int:
+    """Features the pending view adds for `n_scales` scales: one per block."""
+    return 9 * n_scales
+
+
+def pending_view(
+    scales: tuple[int, ...], pending_table: np.ndarray, rows: np.ndarray, cols: np.ndarray
+) -> np.ndarray:
+    """float32 (n, pending_features(len(scales))): per scale and block, the density (√) of the
+    viewer team's open goals that are not yet due (staged goals hide them from every other
+    view), so an agent with nothing due near it still sees where the pattern's rest lies.
+
+    `pending_table`: `summed_area` of those goals; `rows`, `cols`: (n,) the viewers' cells."""
+    out = np.empty((rows.size, pending_features(len(scales))), dtype=np.float32)
+    for i, s in enumerate(scales):
+        out[:, 9 * i:9 * i + 9] = _densities(pending_table, _corners(pending_table.shape, rows,
+                                                                     cols, s), s)
     return out
 
 

@@ -14,6 +14,8 @@ from mapf.world.farview import (
     depth_view,
     far_features,
     far_view,
+    pending_features,
+    pending_view,
     summed_area,
 )
 from mapf.world.moves import parse_layout, place_agents, resolve_moves
@@ -37,7 +39,8 @@ COMMIT_RULES: tuple[str, ...] = get_args(CommitRule)
 def n_features(config: WorldConfig) -> int:
     """Length of the feature vector: the base features, then the far view's densities."""
     scales = len(config.far_scales)
-    return N_FEATURES + far_features(scales) + (depth_features(scales) if config.far_depth else 0)
+    return (N_FEATURES + far_features(scales) + (depth_features(scales) if config.far_depth else 0)
+            + (pending_features(scales) if config.far_pending else 0))
 
 
 def n_channels(n_teams: int) -> int:
@@ -75,11 +78,18 @@ class WorldConfig:
     # turn in the fill order has come (`seal.FillOrder`), like a blueprint handed out layer
     # by layer. It stays a goal: an agent may still commit on a hidden one. False = paper.
     staged_goals: bool = False
+    # With staged goals and the far view: per block, the density of the open goals not yet
+    # due (`farview.pending_view`), so that an agent with nothing due near it still sees where
+    # the rest of the pattern lies. False = staged goals hide them from every view.
+    far_pending: bool = False
 
     def __post_init__(self) -> None:
         check_scales(self.far_scales)
         if self.far_depth and not self.far_scales:
             raise ValueError("far_depth needs far_scales (it reads the far view's blocks)")
+        if self.far_pending and not (self.far_scales and self.staged_goals):
+            raise ValueError("far_pending needs far_scales and staged_goals (it shows the "
+                             "far view the goals staging hides)")
         if self.k < 0 or self.n_teams < 1 or self.max_steps < 1:
             raise ValueError(f"need k >= 0, n_teams >= 1, max_steps >= 1: {self}")
         if self.shallow_commit_penalty < 0 or self.fill_order_penalty < 0:
@@ -146,6 +156,7 @@ class GridWorld:
         self._fill_order: FillOrder | None = None
         self._far_goals: list[np.ndarray] = []  # per team: summed-area table of open goals
         self._far_depths: list[np.ndarray] = []  # per team: the same of those goals' depths
+        self._far_pending: list[np.ndarray] = []  # per team: the same of open goals not yet due
         self._depth = np.zeros((0, 0), dtype=np.int64)  # the pattern's commit depth per cell
         self._far_goals_at = -1  # the covered count those tables were built at
         self._penalise_order = False  # fill_order_penalty applies (it needs `_fill_order`)
@@ -381,7 +392,8 @@ class GridWorld:
     def _far_view(self) -> np.ndarray:
         """Each agent's far view of its own team: open goals and uncommitted agents."""
         cfg = self.config
-        width = far_features(len(cfg.far_scales))  # then the depth view's, if on
+        width = far_features(len(cfg.far_scales))  # then the depth view's, then the pending's
+        depth = depth_features(len(cfg.far_scales)) if cfg.far_depth else 0
         out = np.empty((self.n_agents, n_features(cfg) - N_FEATURES), np.float32)
         if self._far_goals_at != self._n_covered:  # goal tables change only on a commit
             p, h, w = self._pad, self.height, self.width
@@ -391,6 +403,10 @@ class GridWorld:
                 seen = ~self.covered
             open_goals = [(self._goal_team == team) & seen for team in range(cfg.n_teams)]
             self._far_goals = [summed_area(g) for g in open_goals]
+            if cfg.far_pending:
+                hidden = ~self.covered & ~seen
+                self._far_pending = [summed_area((self._goal_team == team) & hidden)
+                                     for team in range(cfg.n_teams)]
             if cfg.far_depth:
                 self._far_depths = [summed_area(np.where(g, self._depth, 0)) for g in open_goals]
             self._far_goals_at = self._n_covered
@@ -406,9 +422,12 @@ class GridWorld:
             out[members, :width] = far_view(cfg.far_scales, self._far_goals[team],
                                             summed_area(free), rows, cols)
             if cfg.far_depth:
-                out[members, width:] = depth_view(cfg.far_scales, self._far_goals[team],
-                                                  self._far_depths[team], rows, cols,
-                                                  self._depth[rows, cols])
+                out[members, width:width + depth] = depth_view(
+                    cfg.far_scales, self._far_goals[team], self._far_depths[team], rows, cols,
+                    self._depth[rows, cols])
+            if cfg.far_pending:
+                out[members, width + depth:] = pending_view(cfg.far_scales,
+                                                            self._far_pending[team], rows, cols)
         return out
 
     def _positions(self) -> np.ndarray:

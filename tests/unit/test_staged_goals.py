@@ -87,3 +87,43 @@ def test_staged_goals_is_a_view_field_off_by_default_on_in_small() -> None:
     assert view_fields(cfg)["staged_goals"] is True and world_config(cfg).staged_goals
     w = ring([(3, 3)], commit_on="enter")  # the rule does not matter to what is shown
     assert not goals_seen(w, 0)[1, 3] and goals_seen(w, 0)[1, 1]
+
+
+def test_the_pending_view_shows_what_staging_hides_from_the_far_view() -> None:
+    """Due (far view) and pending (pending view) goals add up, block by block, to the open
+    goals an unstaged far view counts; the world steps the same with it."""
+    rng = np.random.default_rng(2)
+    g = np.zeros((20, 20), dtype=bool)
+    g[4:16, 4:16] = True
+    g[6:14, 6:14] = False
+    g[9:11, 9:11] = True
+    scales = (3, 7)
+    plain = GridWorld(WorldConfig(k=2, far_scales=scales), seed=5)
+    staged = GridWorld(WorldConfig(k=2, far_scales=scales, staged_goals=True, far_pending=True),
+                       seed=5)
+    assert staged.obs_dim == plain.obs_dim + 9 * len(scales)
+    obs = [w.reset(g, n_agents=50) for w in (plain, staged)]
+    hidden_seen = 0
+    for _ in range(30):
+        feats = [o.features for o in obs]
+        for i in range(len(scales)):
+            base = 9 + 18 * i
+            open_all = feats[0][:, base:base + 9] ** 2
+            due = feats[1][:, base:base + 9] ** 2
+            pending = feats[1][:, 9 + 18 * len(scales) + 9 * i:][:, :9] ** 2
+            assert np.allclose(due + pending, open_all, atol=1e-5)
+            hidden_seen += int((pending > 0).any())
+        a = rng.integers(0, 5, 50)
+        results = [w.step(a) for w in (plain, staged)]
+        assert np.array_equal(results[0].rewards, results[1].rewards)
+        obs = [r.obs for r in results]
+    assert hidden_seen > 0
+
+
+def test_far_pending_needs_staged_goals_and_the_far_view() -> None:
+    with pytest.raises(ValueError, match="far_pending"):
+        WorldConfig(far_scales=(5,), far_pending=True)
+    with pytest.raises(ValueError, match="far_pending"):
+        get_preset("tiny").model_validate({**get_preset("tiny").model_dump(), "far_pending": True})
+    cfg = get_preset("small").model_copy(update={"far_pending": True})
+    assert view_fields(cfg)["far_pending"] and world_config(cfg).far_pending
