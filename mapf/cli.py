@@ -1,4 +1,4 @@
-"""The `mapf` command: up, train, eval, suite, compare, bench, router, chaos (see docs/usage.md)."""
+"""The `mapf` command: up, train, eval, suite, reproduce, compare, bench, router, chaos, view."""
 
 from __future__ import annotations
 
@@ -19,6 +19,7 @@ COMMANDS: dict[str, str] = {
     "router": "mapf.commands.router_cmd",
     "chaos": "mapf.commands.chaos_cmd",
     "view": "mapf.commands.view_cmd",
+    "reproduce": "mapf.commands.reproduce_cmd",
 }
 
 

@@ -17,7 +17,7 @@ from mapf.commands.evaluation import (
     make_policy,
     write_plot,
 )
-from mapf.learn.evaluate import EpisodeResult
+from mapf.learn.evaluate import EpisodeResult, mean_curve
 from mapf.learn.presets import TrainConfig
 from mapf.learn.world_setup import view_fields
 from mapf.rundir import load_settings
@@ -140,8 +140,11 @@ def run(args: argparse.Namespace) -> int:
           f"completion {summary['completion']:.3f}, "
           f"success {summary['success']:.2f}, steps to 85% {summary['steps_to_85']}, "
           f"steps to 100% {summary['steps_to_100']}")
-    if args.json:
+    if args.json:  # the file also keeps each episode and the curve (`mapf reproduce` reads them)
+        detail = {"episode_completions": [r.completion for r in results],
+                  "episode_rewards": [r.reward_per_agent for r in results],
+                  "curve": mean_curve(results, steps)}
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(summary, indent=2))
+        args.json.write_text(json.dumps({**summary, **detail}, indent=2))
     print(json.dumps(summary))
     return 0
