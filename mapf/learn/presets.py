@@ -53,6 +53,8 @@ class TrainConfig(BaseModel):
     staged_goals: bool = False
     # With both: the far view also shows the open goals not yet due (WorldConfig.far_pending).
     far_pending: bool = False
+    # Per move: closer along free cells to an open goal in view? (WorldConfig.route_view)
+    route_view: bool = False
     # Committed agents show in the window's wall channel too (WorldConfig.committed_as_wall).
     committed_as_wall: bool = False
     # DESIGN §3: commit by choosing STAY on an uncovered own goal ("stay", the paper's), or on

@@ -31,7 +31,7 @@ def view_fields(cfg: TrainConfig) -> dict[str, Any]:
     this preset acts in (training, evaluation, the probe) must be built with them."""
     return {"far_scales": cfg.far_scales, "committed_as_wall": cfg.committed_as_wall,
             "far_depth": cfg.far_depth, "staged_goals": cfg.staged_goals,
-            "far_pending": cfg.far_pending}
+            "far_pending": cfg.far_pending, "route_view": cfg.route_view}
 
 
 def feature_count(cfg: TrainConfig) -> int:

@@ -20,7 +20,8 @@ from mapf.world.farview import (
 )
 from mapf.world.moves import parse_layout, place_agents, resolve_moves
 from mapf.world.observe import ObsBuilder, frame_buffer
-from mapf.world.seal import FillOrder, commit_depth
+from mapf.world.route import ROUTE_FEATURES, route_view
+from mapf.world.seal import FillOrder, commit_depth, grid_distance
 
 N_ACTIONS = 5
 STAY, UP, DOWN, LEFT, RIGHT = 0, 1, 2, 3, 4
@@ -40,7 +41,8 @@ def n_features(config: WorldConfig) -> int:
     """Length of the feature vector: the base features, then the far view's densities."""
     scales = len(config.far_scales)
     return (N_FEATURES + far_features(scales) + (depth_features(scales) if config.far_depth else 0)
-            + (pending_features(scales) if config.far_pending else 0))
+            + (pending_features(scales) if config.far_pending else 0)
+            + (ROUTE_FEATURES if config.route_view else 0))
 
 
 def n_channels(n_teams: int) -> int:
@@ -82,6 +84,9 @@ class WorldConfig:
     # due (`farview.pending_view`), so that an agent with nothing due near it still sees where
     # the rest of the pattern lies. False = staged goals hide them from every view.
     far_pending: bool = False
+    # The route view (`route`): per move, whether it brings the agent closer along free cells
+    # to an open goal in view, and how far that is. False = off.
+    route_view: bool = False
 
     def __post_init__(self) -> None:
         check_scales(self.far_scales)
@@ -159,6 +164,8 @@ class GridWorld:
         self._far_pending: list[np.ndarray] = []  # per team: the same of open goals not yet due
         self._depth = np.zeros((0, 0), dtype=np.int64)  # the pattern's commit depth per cell
         self._far_goals_at = -1  # the covered count those tables were built at
+        self._routes: list[np.ndarray] = []  # per team: the route view's distance field
+        self._routes_at = -1  # the covered count they were built at
         self._penalise_order = False  # fill_order_penalty applies (it needs `_fill_order`)
         self._due = np.zeros((0, 0), dtype=bool)  # `_due_goals`, as of `_due_at` covered goals
         self._due_at = -1
@@ -239,6 +246,7 @@ class GridWorld:
             self._depth = np.where(reach, depth, depth[reach].max(initial=0))
         self._obs.place_agents(self._cells, self._teams)
         self._far_goals_at = -1  # the far view's goal tables are stale
+        self._routes_at = -1
         self._due_at = -1
         self._committed = np.zeros(n, dtype=bool)
         if staged:  # the builder starts with every goal in view
@@ -383,7 +391,9 @@ class GridWorld:
         np.divide(self._obs.goals_in_view(self._cells, self._teams), float(v * v),
                   out=feats[:, 8])
         if self.config.far_scales:
-            feats[:, N_FEATURES:] = self._far_view()
+            feats[:, N_FEATURES:n_features(self.config) - self._route_width] = self._far_view()
+        if self.config.route_view:
+            feats[:, -ROUTE_FEATURES:] = self._route_view()
         spatial = spatial.reshape(n, 2, self._n_channels, v, v)
         spatial.flags.writeable = False
         feats.flags.writeable = False
@@ -394,13 +404,10 @@ class GridWorld:
         cfg = self.config
         width = far_features(len(cfg.far_scales))  # then the depth view's, then the pending's
         depth = depth_features(len(cfg.far_scales)) if cfg.far_depth else 0
-        out = np.empty((self.n_agents, n_features(cfg) - N_FEATURES), np.float32)
+        out = np.empty((self.n_agents, n_features(cfg) - N_FEATURES - self._route_width),
+                       np.float32)
         if self._far_goals_at != self._n_covered:  # goal tables change only on a commit
-            p, h, w = self._pad, self.height, self.width
-            if cfg.staged_goals:  # the goals in view
-                seen = self._shown_flat.reshape(self._covered_pad.shape)[p : p + h, p : p + w]
-            else:
-                seen = ~self.covered
+            seen = self._goals_in_view()
             open_goals = [(self._goal_team == team) & seen for team in range(cfg.n_teams)]
             self._far_goals = [summed_area(g) for g in open_goals]
             if cfg.far_pending:
@@ -429,6 +436,32 @@ class GridWorld:
                 out[members, width + depth:] = pending_view(cfg.far_scales,
                                                             self._far_pending[team], rows, cols)
         return out
+
+    @property
+    def _route_width(self) -> int:
+        return ROUTE_FEATURES if self.config.route_view else 0
+
+    def _route_view(self) -> np.ndarray:
+        """Each agent's route view towards its own team's open goals in view."""
+        if self._routes_at != self._n_covered:  # goals and fixed agents change only on a commit
+            blocked = self.blocked_for_good()
+            seen = self._goals_in_view()
+            self._routes = [grid_distance((self._goal_team == team) & seen & ~blocked, ~blocked)
+                            for team in range(self.config.n_teams)]
+            self._routes_at = self._n_covered
+        pos = self._positions()
+        out = np.empty((self.n_agents, ROUTE_FEATURES), np.float32)
+        for team in range(self.config.n_teams):  # a loop over teams, vectorised over agents
+            members = self._teams == team
+            out[members] = route_view(self._routes[team], pos[members, 0], pos[members, 1])
+        return out
+
+    def _goals_in_view(self) -> np.ndarray:
+        """bool (H, W): the open goals the views show (the due ones when goals are staged)."""
+        if self.config.staged_goals:
+            p, h, w = self._pad, self.height, self.width
+            return self._shown_flat.reshape(self._covered_pad.shape)[p : p + h, p : p + w]
+        return ~self.covered
 
     def _positions(self) -> np.ndarray:
         """int64 (n, 2): (row, col) of every agent (rebuilt from the cells after a move)."""
