@@ -14,6 +14,8 @@ from pathlib import Path
 
 import pytest
 
+from mapf.cli import build_parser
+
 ROOT = Path(__file__).resolve().parents[2]
 MAPF = [sys.executable, "-m", "mapf.cli"]
 FENCE = re.compile(r"^```(\w*)\s*$")
@@ -110,6 +112,9 @@ def test_readme_examples_run(tmp_path: Path) -> None:
         args = existing_snapshot(scaled(args), tmp_path)
         if args[0] == "router":
             run_router(args, tmp_path)
+            continue
+        if args[0] == "reproduce":  # hours as written; tests/system/test_reproduce.py runs
+            build_parser("reproduce").parse_args(args)  # the grid, here the flags are checked
             continue
         t0 = time.monotonic()
         r = subprocess.run([*MAPF, *args], cwd=tmp_path, capture_output=True, text=True,
