@@ -229,3 +229,46 @@ def test_maddpg_critic_update_by_hand() -> None:
         torch.testing.assert_close(team.critics.get_slot_flat(i), want)
         torch.testing.assert_close(team.target_critics.get_slot_flat(i),
                                    0.5 * t_critics[i] + 0.5 * want)
+
+
+def test_maddpg_actor_update_by_hand() -> None:
+    """The actor ascends its own (just updated) critic through a straight-through hard
+    Gumbel-softmax sample of its action, the teammates' stored actions held fixed, with
+    MADDPG's small penalty on the logits: loss = −mean Q + 1e-3·mean logits²."""
+    cfg = tiny(method="maddpg", grad_clip=None, lr=1e-3, slots=2, batch_size=3,
+               maddpg_neighbours=1)
+    spec = net_spec(cfg)
+    team = MaddpgTeam(cfg, spec)
+    rng = np.random.default_rng(1)
+    n, g = team.batch_transitions, 2
+    one = transitions(cfg, n * g, seed=1)
+    batch = JointBatch(
+        spatial=one.spatial.reshape(n, g, *one.spatial.shape[1:]),
+        features=one.features.reshape(n, g, -1), actions=rng.integers(0, 5, (n, g)),
+        slots=rng.integers(0, 2, (n, g)), present=np.array([[True, s % 3 != 0] for s in range(n)]),
+        rewards=rng.normal(size=n).astype(np.float32), dones=rng.random(n) < 0.3,
+        next_spatial=one.next_spatial.reshape(n, g, *one.spatial.shape[1:]),
+        next_features=one.next_features.reshape(n, g, -1))
+    actors0 = [team.actors.get_slot_flat(i) for i in range(2)]
+    noise = torch.Generator()
+    noise.set_state(team.noise.get_state())
+    u = torch.rand((2, 3, 5), generator=noise)  # what the update draws: (slots, rows, actions)
+    team.train(batch)
+    x = torch.from_numpy(to_input(batch.spatial.reshape(n * g, *batch.spatial.shape[2:]),
+                                  batch.features.reshape(n * g, -1))).view(n, g, -1)
+    present = torch.from_numpy(batch.present).float()[:, :, None]
+    for i in range(2):
+        rows = slice(3 * i, 3 * i + 3)
+        theta = actors0[i].clone().requires_grad_(True)
+        logits = q_forward(theta, spec, x[rows][:, 0])
+        soft = torch.softmax(logits - torch.log(-torch.log(u[i])), dim=1)
+        own = F.one_hot(soft.argmax(1), 5).float() - soft.detach() + soft
+        mates = F.one_hot(torch.from_numpy(batch.actions[rows][:, 1]), 5).float() * present[rows, 1]
+        joint = torch.stack([own, mates], dim=1)
+        q = q_forward(team.critics.get_slot_flat(i), team.critics.spec,
+                      torch.cat([x[rows], joint], 2).flatten(1))[:, 0]
+        loss = -q.mean() + 1e-3 * logits.square().mean()
+        (grad,) = torch.autograd.grad(loss, theta)
+        assert grad.abs().max() > 0
+        want = actors0[i] - 1e-3 * grad / (grad.abs() + 1e-8)
+        torch.testing.assert_close(team.actors.get_slot_flat(i), want)
