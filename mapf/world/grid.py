@@ -4,103 +4,32 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal, get_args
 
 import numpy as np
 
-from mapf.world.farview import (
-    check_scales,
-    depth_features,
-    depth_view,
-    far_features,
-    far_view,
-    pending_features,
-    pending_view,
-    summed_area,
+from mapf.world.config import (
+    COMMIT_RULES,
+    N_FEATURES,
+    CommitRule,
+    WorldConfig,
+    n_channels,
+    n_features,
 )
+from mapf.world.extra_views import ExtraViews, WorldView
 from mapf.world.moves import parse_layout, place_agents, resolve_moves
 from mapf.world.observe import ObsBuilder, frame_buffer
-from mapf.world.route import ROUTE_FEATURES, route_view
-from mapf.world.seal import FillOrder, commit_depth, grid_distance
+from mapf.world.seal import FillOrder, commit_depth
+
+__all__ = [  # the world's settings live in `config`; callers import them from here too
+    "ACTION_DELTAS", "COMMIT_RULES", "DOWN", "LEFT", "N_ACTIONS", "N_FEATURES", "RIGHT", "STAY",
+    "UP", "CommitRule", "GridWorld", "Observation", "StepResult", "WorldConfig", "n_channels",
+    "n_features",
+]
 
 N_ACTIONS = 5
 STAY, UP, DOWN, LEFT, RIGHT = 0, 1, 2, 3, 4
 ACTION_DELTAS = np.array([[0, 0], [-1, 0], [1, 0], [0, -1], [0, 1]], dtype=np.int64)
-# one-hot last action (5), last reward (1), row/(H-1), col/(W-1), goals-in-view/(V*V); the
-# far view (`WorldConfig.far_scales`, off by default) appends its block densities after these.
-N_FEATURES = 9
 ACTION_DELTAS.flags.writeable = False
-# How an agent commits (DESIGN §3): "stay" = by choosing STAY on an uncovered own goal (the
-# paper's "decide to commit"); "enter" = absorbed by the first uncovered own goal it ends a
-# step on (MAgent "arrange"), which seals the inside of closed outlines.
-CommitRule = Literal["stay", "enter"]
-COMMIT_RULES: tuple[str, ...] = get_args(CommitRule)
-
-
-def n_features(config: WorldConfig) -> int:
-    """Length of the feature vector: the base features, then the far view's densities."""
-    scales = len(config.far_scales)
-    return (N_FEATURES + far_features(scales) + (depth_features(scales) if config.far_depth else 0)
-            + (pending_features(scales) if config.far_pending else 0)
-            + (ROUTE_FEATURES if config.route_view else 0))
-
-
-def n_channels(n_teams: int) -> int:
-    """Spatial channels per frame: walls, own agents, own goals, other teams, other goals."""
-    return 3 if n_teams == 1 else 3 + n_teams
-
-
-@dataclass(frozen=True)
-class WorldConfig:
-    """Static world parameters; the grid size comes from each episode's goal array."""
-
-    k: int = 4  # view radius; view side V = 2k+1
-    n_teams: int = 1
-    max_steps: int = 200
-    commit_reward: float = 10.0
-    step_penalty: float = 0.05  # reward is -step_penalty per step before commit, 0 after
-    commit_on: CommitRule = "stay"
-    # Under "stay": taken off the commit reward when the agent commits although the next
-    # cell along its last move is an uncovered own goal (it could have gone one deeper and
-    # left this one to the agents behind it). 0 = the paper's reward.
-    shallow_commit_penalty: float = 0.0
-    # Under "stay": taken off the commit reward when the goal was not yet due in the oracle's
-    # fill order (`seal.FillOrder`: it is the only way in to deeper open goals). 0 = paper.
-    fill_order_penalty: float = 0.0
-    # Block sides of the far view (`farview`): () = the paper's observation, the window only.
-    far_scales: tuple[int, ...] = ()
-    # Committed agents also set the wall bit of the window (they are obstacles for good):
-    # without it a wall of committed agents looks like a crowd of agents standing still.
-    # False = the paper's observation.
-    committed_as_wall: bool = False
-    # With the far view: per block, how much deeper its open goals lie than the agent's cell
-    # (`farview.depth_view`). False = off (the far view's densities only).
-    far_depth: bool = False
-    # Staged goals: an open goal shows in the views (window, counts, far view) only once its
-    # turn in the fill order has come (`seal.FillOrder`), like a blueprint handed out layer
-    # by layer. It stays a goal: an agent may still commit on a hidden one. False = paper.
-    staged_goals: bool = False
-    # With staged goals and the far view: per block, the density of the open goals not yet
-    # due (`farview.pending_view`), so that an agent with nothing due near it still sees where
-    # the rest of the pattern lies. False = staged goals hide them from every view.
-    far_pending: bool = False
-    # The route view (`route`): per move, whether it brings the agent closer along free cells
-    # to an open goal in view, and how far that is. False = off.
-    route_view: bool = False
-
-    def __post_init__(self) -> None:
-        check_scales(self.far_scales)
-        if self.far_depth and not self.far_scales:
-            raise ValueError("far_depth needs far_scales (it reads the far view's blocks)")
-        if self.far_pending and not (self.far_scales and self.staged_goals):
-            raise ValueError("far_pending needs far_scales and staged_goals (it shows the "
-                             "far view the goals staging hides)")
-        if self.k < 0 or self.n_teams < 1 or self.max_steps < 1:
-            raise ValueError(f"need k >= 0, n_teams >= 1, max_steps >= 1: {self}")
-        if self.shallow_commit_penalty < 0 or self.fill_order_penalty < 0:
-            raise ValueError(f"commit penalties must be >= 0: {self}")
-        if self.commit_on not in COMMIT_RULES:
-            raise ValueError(f"commit_on must be one of {COMMIT_RULES}, got {self.commit_on!r}")
 
 
 @dataclass
@@ -159,13 +88,7 @@ class GridWorld:
         self._n_goals = 0
         self._n_covered = 0
         self._fill_order: FillOrder | None = None
-        self._far_goals: list[np.ndarray] = []  # per team: summed-area table of open goals
-        self._far_depths: list[np.ndarray] = []  # per team: the same of those goals' depths
-        self._far_pending: list[np.ndarray] = []  # per team: the same of open goals not yet due
-        self._depth = np.zeros((0, 0), dtype=np.int64)  # the pattern's commit depth per cell
-        self._far_goals_at = -1  # the covered count those tables were built at
-        self._routes: list[np.ndarray] = []  # per team: the route view's distance field
-        self._routes_at = -1  # the covered count they were built at
+        self._extra = ExtraViews(config)  # the features beyond the paper's nine, if any
         self._penalise_order = False  # fill_order_penalty applies (it needs `_fill_order`)
         self._due = np.zeros((0, 0), dtype=bool)  # `_due_goals`, as of `_due_at` covered goals
         self._due_at = -1
@@ -238,15 +161,15 @@ class GridWorld:
         self._fill_order = None  # built per episode only when needed (a BFS + levels)
         self._penalise_order = bool(self.config.fill_order_penalty) and self._stay_commits
         staged = self.config.staged_goals
+        depth = np.zeros((0, 0), dtype=np.int64)
         if self.config.far_depth or self._penalise_order or staged:  # one BFS an episode
             depth = commit_depth(goal_team >= 0, blocked)
             self._fill_order = FillOrder(depth) if self._penalise_order or staged else None
             # Unreachable cells (H·W + 1) read as the deepest level for the depth view.
             reach = depth <= depth.size
-            self._depth = np.where(reach, depth, depth[reach].max(initial=0))
+            depth = np.where(reach, depth, depth[reach].max(initial=0))
+        self._extra.reset(depth)  # its tables are stale
         self._obs.place_agents(self._cells, self._teams)
-        self._far_goals_at = -1  # the far view's goal tables are stale
-        self._routes_at = -1
         self._due_at = -1
         self._committed = np.zeros(n, dtype=bool)
         if staged:  # the builder starts with every goal in view
@@ -390,71 +313,16 @@ class GridWorld:
         feats[:, 7] = self._pos_feat[1, self._cells]
         np.divide(self._obs.goals_in_view(self._cells, self._teams), float(v * v),
                   out=feats[:, 8])
-        if self.config.far_scales:
-            feats[:, N_FEATURES:n_features(self.config) - self._route_width] = self._far_view()
-        if self.config.route_view:
-            feats[:, -ROUTE_FEATURES:] = self._route_view()
+        if self._extra.width:
+            feats[:, N_FEATURES:] = self._extra.features(WorldView(
+                goal_team=self._goal_team, open_goals=self.open_goals(),
+                seen=self._goals_in_view(), blocked=self.blocked_for_good(),
+                positions=self._positions(), teams=self._teams, committed=self._committed,
+                n_covered=self._n_covered))
         spatial = spatial.reshape(n, 2, self._n_channels, v, v)
         spatial.flags.writeable = False
         feats.flags.writeable = False
         return Observation(spatial=spatial, features=feats)
-
-    def _far_view(self) -> np.ndarray:
-        """Each agent's far view of its own team: open goals and uncommitted agents."""
-        cfg = self.config
-        width = far_features(len(cfg.far_scales))  # then the depth view's, then the pending's
-        depth = depth_features(len(cfg.far_scales)) if cfg.far_depth else 0
-        out = np.empty((self.n_agents, n_features(cfg) - N_FEATURES - self._route_width),
-                       np.float32)
-        if self._far_goals_at != self._n_covered:  # goal tables change only on a commit
-            seen = self._goals_in_view()
-            open_goals = [(self._goal_team == team) & seen for team in range(cfg.n_teams)]
-            self._far_goals = [summed_area(g) for g in open_goals]
-            if cfg.far_pending:
-                hidden = ~self.covered & ~seen
-                self._far_pending = [summed_area((self._goal_team == team) & hidden)
-                                     for team in range(cfg.n_teams)]
-            if cfg.far_depth:
-                self._far_depths = [summed_area(np.where(g, self._depth, 0)) for g in open_goals]
-            self._far_goals_at = self._n_covered
-        for team in range(self.config.n_teams):  # a loop over teams, vectorised over agents
-            members = self._teams == team
-            if not members.any():
-                continue
-            free = np.zeros((self.height, self.width), dtype=bool)
-            movers = members & ~self._committed
-            pos = self._positions()
-            free[pos[movers, 0], pos[movers, 1]] = True  # agents never share a cell
-            rows, cols = pos[members, 0], pos[members, 1]
-            out[members, :width] = far_view(cfg.far_scales, self._far_goals[team],
-                                            summed_area(free), rows, cols)
-            if cfg.far_depth:
-                out[members, width:width + depth] = depth_view(
-                    cfg.far_scales, self._far_goals[team], self._far_depths[team], rows, cols,
-                    self._depth[rows, cols])
-            if cfg.far_pending:
-                out[members, width + depth:] = pending_view(cfg.far_scales,
-                                                            self._far_pending[team], rows, cols)
-        return out
-
-    @property
-    def _route_width(self) -> int:
-        return ROUTE_FEATURES if self.config.route_view else 0
-
-    def _route_view(self) -> np.ndarray:
-        """Each agent's route view towards its own team's open goals in view."""
-        if self._routes_at != self._n_covered:  # goals and fixed agents change only on a commit
-            blocked = self.blocked_for_good()
-            seen = self._goals_in_view()
-            self._routes = [grid_distance((self._goal_team == team) & seen & ~blocked, ~blocked)
-                            for team in range(self.config.n_teams)]
-            self._routes_at = self._n_covered
-        pos = self._positions()
-        out = np.empty((self.n_agents, ROUTE_FEATURES), np.float32)
-        for team in range(self.config.n_teams):  # a loop over teams, vectorised over agents
-            members = self._teams == team
-            out[members] = route_view(self._routes[team], pos[members, 0], pos[members, 1])
-        return out
 
     def _goals_in_view(self) -> np.ndarray:
         """bool (H, W): the open goals the views show (the due ones when goals are staged)."""
