@@ -23,7 +23,7 @@ from mapf.learn.world_setup import view_fields
 from mapf.rundir import load_settings
 from mapf.world.grid import COMMIT_RULES, CommitRule, WorldConfig
 
-POLICIES = ("learned", "slots", "random", "greedy", "oracle")
+POLICIES = ("learned", "slots", "random", "greedy", "route", "oracle")
 
 
 def add_parser(sub: Any) -> None:

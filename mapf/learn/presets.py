@@ -187,11 +187,16 @@ PRESETS: dict[str, TrainConfig] = {
     # constant-rate runs with the cores to themselves (263 k and 240 k) scored 0.81 and 0.80.
     # Staged goals (open goals show once due in the fill order) lifted a 15-minute screen's
     # mandala from 0.454 to 0.719, dolphin 0.712 -> 0.844, o 0.836 -> 0.906 (docs/learning.md).
+    # With the pending view (the far view of goals not yet due) and the route view (which
+    # moves step closer, along free cells, to a due goal), two 15-minute screens (seeds 0, 1)
+    # scored x 1.000 / 1.000, o .974 / .972, house .937 / .965, dolphin .954 / .971, mandala
+    # .939 / .876 (docs/learning.md "The route view").
     "small": TrainConfig(
         name="small", k=5, size_min=16, size_max=48, goals_min=4, goals_max=200, max_steps=100,
         density_min=0.02, density_max=0.06, extra_agents_max=0.2, steps_per_side=3.0,
         shallow_commit_penalty=2.0, far_scales=(11, 33), enclosure_fraction=0.3,
-        inner_goals=True, fill_order_penalty=5.0, staged_goals=True,
+        inner_goals=True, fill_order_penalty=5.0, staged_goals=True, far_pending=True,
+        route_view=True,
         eval_size=24, slots=8, hidden=(128, 128), lr=5e-4, lr_end=5e-5,
         lr_decay_updates=110_000, gamma=0.95, batch_size=32,
         replay_capacity=200_000, min_replay=2_000, target_every=500, eps_start=0.5,

@@ -6,11 +6,13 @@ from typing import Protocol
 
 import numpy as np
 
-from mapf.world.grid import ACTION_DELTAS, N_ACTIONS, GridWorld, Observation
+from mapf.world.grid import ACTION_DELTAS, N_ACTIONS, STAY, GridWorld, Observation
 from mapf.world.oracle import MOVES as _MOVES
 from mapf.world.oracle import OraclePolicy, toward
+from mapf.world.route import ROUTE_FEATURES
 
-__all__ = ["GreedyPolicy", "OraclePolicy", "Policy", "RandomPolicy", "make_baseline"]
+__all__ = ["GreedyPolicy", "OraclePolicy", "Policy", "RandomPolicy", "RoutePolicy",
+           "make_baseline"]
 
 # Channel indices of the observation (contract: 0 walls, 1 own agents, 2 own uncovered goals).
 _WALL, _AGENTS, _GOALS = 0, 1, 2
@@ -68,11 +70,29 @@ class GreedyPolicy:
         return np.where(sees_goal, seek, self.heading)
 
 
+class RoutePolicy(GreedyPolicy):
+    """Greedy on the route view: STAY on a goal in view, else a move the route view marks as
+    closer (one at random), else wander as greedy does. What a team reading the same features
+    gets with no learning (the worlds of runs with `route_view`)."""
+
+    def act(self, world: GridWorld, obs: Observation) -> np.ndarray:
+        if not world.config.route_view:
+            raise ValueError("policy 'route' reads the route view: evaluate it with a run "
+                             "trained with route_view (mapf suite RUN / mapf eval RUN)")
+        wander = super().act(world, obs)
+        closer = obs.features[:, -ROUTE_FEATURES:-1] > 0  # UP, DOWN, LEFT, RIGHT
+        pick = np.where(closer, self.rng.random(closer.shape), -1.0).argmax(axis=1) + 1
+        k = obs.spatial.shape[-1] // 2
+        on_goal = obs.spatial[:, 1, _GOALS, k, k]
+        return np.where(on_goal, STAY, np.where(closer.any(axis=1), pick, wander))
+
+
 def make_baseline(name: str, seed: int = 0) -> Policy:
     """Build a reference policy by name."""
     policies: dict[str, type[RandomPolicy] | type[GreedyPolicy] | type[OraclePolicy]] = {
         "random": RandomPolicy,
         "greedy": GreedyPolicy,
+        "route": RoutePolicy,
         "oracle": OraclePolicy,
     }
     if name not in policies:

@@ -49,8 +49,9 @@ def test_no_reachable_goal_reads_as_far_and_no_move() -> None:
     assert w.observe().features[2, -ROUTE_FEATURES:].tolist() == [0, 0, 0, 0, 1]
 
 
-def test_the_route_view_is_a_view_field_and_off_by_default() -> None:
-    assert not WorldConfig().route_view and not get_preset("small").route_view
+def test_the_route_view_is_a_view_field_off_by_default_on_in_small() -> None:
+    assert not WorldConfig().route_view and not get_preset("tiny").route_view
+    assert get_preset("small").route_view and get_preset("small").far_pending  # measured
     cfg = get_preset("tiny").model_copy(update={"route_view": True})
     assert view_fields(cfg)["route_view"]
     plain = GridWorld(WorldConfig(k=2, far_scales=(5,)), seed=1)
@@ -64,3 +65,24 @@ def test_the_route_view_is_a_view_field_and_off_by_default() -> None:
         assert np.array_equal(obs[0].features, obs[1].features[:, :-ROUTE_FEATURES])
         a = rng.integers(0, 5, 20)
         obs = [w.step(a).obs for w in (plain, routed)]
+
+
+def test_the_route_baseline_follows_the_route_and_stays_on_a_goal() -> None:
+    from mapf.world.baselines import make_baseline
+
+    g = np.zeros((7, 7), dtype=bool)
+    g[2, 1:6] = True
+    g[1, 3] = True
+    positions = [(2, c) for c in range(1, 6)] + [(4, 3)]
+    w = GridWorld(WorldConfig(k=1, route_view=True), seed=0)
+    obs = w.reset(g, n_agents=len(positions), positions=np.array(positions))
+    policy = make_baseline("route", seed=0)
+    policy.reset(w)
+    first = policy.act(w, obs)
+    assert (first[:5] == STAY).all() and first[5] == UP  # on goals: stay; else the way up
+    obs = w.step(first).obs
+    second = policy.act(w, obs)
+    assert second[5] in (UP, LEFT, RIGHT)  # (3, 3) and the sides are on the way round
+    with pytest.raises(ValueError, match="route view"):
+        plain = GridWorld(WorldConfig(k=1), seed=0)
+        policy.act(plain, plain.reset(g))
