@@ -316,7 +316,7 @@ class GridWorld:
         if self._extra.width:
             feats[:, N_FEATURES:] = self._extra.features(WorldView(
                 goal_team=self._goal_team, open_goals=self.open_goals(),
-                seen=self._goals_in_view(), blocked=self.blocked_for_good(),
+                seen=self.goals_in_view(), blocked=self.blocked_for_good(),
                 positions=self._positions(), teams=self._teams, committed=self._committed,
                 n_covered=self._n_covered))
         spatial = spatial.reshape(n, 2, self._n_channels, v, v)
@@ -324,7 +324,7 @@ class GridWorld:
         feats.flags.writeable = False
         return Observation(spatial=spatial, features=feats)
 
-    def _goals_in_view(self) -> np.ndarray:
+    def goals_in_view(self) -> np.ndarray:
         """bool (H, W): the open goals the views show (the due ones when goals are staged)."""
         if self.config.staged_goals:
             p, h, w = self._pad, self.height, self.width

@@ -8,7 +8,7 @@ import pytest
 from mapf.learn.presets import get_preset
 from mapf.learn.world_setup import view_fields
 from mapf.world.grid import DOWN, LEFT, RIGHT, STAY, UP, GridWorld, WorldConfig
-from mapf.world.route import ROUTE_FEATURES, ROUTE_SCALE
+from mapf.world.route import ROUTE_FEATURES
 
 MOVES = (UP, DOWN, LEFT, RIGHT)
 
@@ -28,25 +28,24 @@ def test_the_route_goes_round_a_wall_of_fixed_agents() -> None:
     w = GridWorld(WorldConfig(k=1, route_view=True), seed=0)
     w.reset(g, n_agents=len(positions), positions=np.array(positions))
     assert closer(w, 5) == {UP}  # nothing fixed yet: the row's own goal is one step up
-    assert w.observe().features[5, -1] == pytest.approx(np.tanh(1 / ROUTE_SCALE), abs=1e-6)
+    assert w.observe().features[5, -1] == 1.0  # a goal can be reached
     w.step(np.array([STAY] * 5 + [DOWN]))  # the row commits; agent 5 steps to (4, 3)
     assert w.committed[:5].all() and not w.committed[5]
     assert closer(w, 5) == {UP, LEFT, RIGHT}  # (3, 3) is on the way round, as are the sides
-    # (4, 3) -> (3, 3) -> (3, 0) -> (1, 0) -> (1, 3): 1 + 3 + 2 + 3 = 9 steps.
-    assert w.observe().features[5, -1] == pytest.approx(np.tanh(9 / ROUTE_SCALE), abs=1e-6)
+    assert w.observe().features[5, -1] == 1.0
     w.step(np.array([STAY] * 5 + [UP]))
     assert closer(w, 5) == {LEFT, RIGHT}  # straight up is a fixed agent
 
 
-def test_no_reachable_goal_reads_as_far_and_no_move() -> None:
+def test_no_reachable_goal_reads_as_no_move_and_unreachable() -> None:
     g = np.zeros((5, 5), dtype=bool)
     g[0, 0] = g[0, 1] = g[1, 0] = True
     w = GridWorld(WorldConfig(k=1, route_view=True), seed=0)
     w.reset(g, n_agents=3, positions=np.array([(0, 1), (1, 0), (3, 3)]))
-    assert w.observe().features[2, -1] < 1.0
+    assert w.observe().features[2, -1] == 1.0
     w.step(np.array([STAY, STAY, STAY]))  # (0, 1) and (1, 0) commit: (0, 0) is fenced in
     assert w.committed[:2].all()
-    assert w.observe().features[2, -ROUTE_FEATURES:].tolist() == [0, 0, 0, 0, 1]
+    assert w.observe().features[2, -ROUTE_FEATURES:].tolist() == [0, 0, 0, 0, 0]
 
 
 def test_the_route_view_is_a_view_field_off_by_default_on_in_small() -> None:
