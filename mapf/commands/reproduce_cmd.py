@@ -14,7 +14,15 @@ from types import FrameType
 from typing import Any
 
 from mapf.commands.argtypes import positive_int
-from mapf.commands.reproduce_jobs import BASELINES, Children, baseline, evaluate, train
+from mapf.commands.reproduce_jobs import (
+    BASELINES,
+    Children,
+    baseline,
+    baseline_output,
+    evaluate,
+    job_finished,
+    train,
+)
 from mapf.commands.reproduce_plan import BUDGETS, Budget, Job, get_budget, plan
 from mapf.commands.reproduce_report import write_results
 
@@ -47,30 +55,25 @@ def _load_state(out: Path, budget: Budget) -> State:
     return state
 
 
-def _tasks(budget: Budget, out: Path, children: Children) -> list[tuple[str, Callable[[], None]]]:
-    """(label, work) per run of the grid, then per baseline: what the pool works through."""
-    def job_task(job: Job) -> Callable[[], None]:
+Task = tuple[str, Callable[[], None], Callable[[], bool]]  # label, work, whether it is done
+
+
+def _tasks(budget: Budget, out: Path, children: Children) -> list[Task]:
+    """Per run of the grid, then per baseline: what the pool works through."""
+    def job_task(job: Job) -> Task:
+        job_dir = out / "runs" / job.name
+
         def work() -> None:
-            train(job, budget, out / "runs" / job.name, children)
-            evaluate(job, budget, out / "runs" / job.name, children)
-        return work
+            train(job, budget, job_dir, children)
+            evaluate(job, budget, job_dir, children)
+        return job.name, work, lambda: job_finished(job, budget, job_dir)
 
-    def baseline_task(policy: str) -> Callable[[], None]:
-        return lambda: baseline(policy, budget, out / "baselines", children)
+    def baseline_task(policy: str) -> Task:
+        base = out / "baselines"
+        return (f"baseline {policy}", lambda: baseline(policy, budget, base, children),
+                lambda: baseline_output(policy, base).is_file())
 
-    tasks = [(job.name, job_task(job)) for job in plan(budget)]
-    return tasks + [(f"baseline {p}", baseline_task(p)) for p in BASELINES]
-
-
-def _is_done(label: str, budget: Budget, out: Path) -> bool:
-    if label.startswith("baseline "):
-        return (out / "baselines" / f"x150-{label.split()[1]}.json").is_file()
-    return (out / "runs" / label / "heldout.json").is_file() and _evaluated(label, budget, out)
-
-
-def _evaluated(label: str, budget: Budget, out: Path) -> bool:
-    job = next(j for j in plan(budget) if j.name == label)
-    return not job.is_main(budget) or (out / "runs" / label / "x150.json").is_file()
+    return [job_task(job) for job in plan(budget)] + [baseline_task(p) for p in BASELINES]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -80,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
     state = _load_state(out, budget)
     children = Children()
     tasks = _tasks(budget, out, children)
-    todo = [(label, work) for label, work in tasks if not _is_done(label, budget, out)]
+    todo = [(label, work) for label, work, finished in tasks if not finished()]
     parallel = args.parallel or budget.parallel
     print(f"mapf reproduce --budget {budget.name}: {len(tasks)} tasks ({len(todo)} to do), "
           f"{parallel} side by side, into {out}", file=sys.stderr, flush=True)

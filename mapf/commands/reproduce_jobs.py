@@ -83,7 +83,7 @@ def train(job: Job, budget: Budget, job_dir: Path, children: Children) -> None:
     if (run / "checkpoint").is_dir():
         left = budget.minutes - trained_minutes(run)
         if left > 0.02:
-            args = [a for a in job.train_args(budget)]
+            args = job.train_args(budget)
             minutes = args.index("--minutes")
             args[minutes + 1] = f"{left:.3f}"
             children.run(["train", *_resume_args(args), "--resume", str(run)], log,
@@ -107,10 +107,9 @@ def _resume_args(args: list[str]) -> list[str]:
     return keep
 
 
-def evaluate(job: Job, budget: Budget, job_dir: Path, children: Children) -> None:
-    """Held-out patterns at the training size (Figs. 4–8); on main runs zero-shot x (Fig. 9);
-    on the MAPF-DQN main run the shapes (Fig. 10). Each output, once written, is kept."""
-    run, log = str(job_dir / "run"), job_dir / "log.txt"
+def _eval_steps(job: Job, budget: Budget, job_dir: Path) -> list[tuple[Path, list[str]]]:
+    """(output, `mapf eval` arguments) of every evaluation the job's run needs."""
+    run = str(job_dir / "run")
     steps: list[tuple[Path, list[str]]] = [
         (job_dir / "heldout.json", ["eval", run, "--episodes", str(budget.held_out_episodes)])]
     shape_args = ["--size", str(budget.zero_shot_size), "--steps", str(ZERO_SHOT_STEPS)]
@@ -123,17 +122,32 @@ def evaluate(job: Job, budget: Budget, job_dir: Path, children: Children) -> Non
             steps.append((job_dir / f"shape-{shape}.json", [
                 "eval", run, "--shape", shape, *shape_args, "--episodes", "1",
                 "--gif", str(job_dir / f"shape-{shape}.gif")]))
-    for out, argv in steps:
+    return steps
+
+
+def job_finished(job: Job, budget: Budget, job_dir: Path) -> bool:
+    """Every evaluation the job needs is written (so its run is trained too)."""
+    return all(out.is_file() for out, _ in _eval_steps(job, budget, job_dir))
+
+
+def evaluate(job: Job, budget: Budget, job_dir: Path, children: Children) -> None:
+    """Held-out patterns at the training size (Figs. 4–8); on main runs zero-shot x (Fig. 9);
+    on the MAPF-DQN main run the shapes (Fig. 10). Each output, once written, is kept."""
+    for out, argv in _eval_steps(job, budget, job_dir):
         if not out.is_file():
             partial = out.with_suffix(".partial.json")
             children.run([*argv, "--json", str(partial), "--plot", str(out.with_suffix(".png"))],
-                         log, budget.threads)
+                         job_dir / "log.txt", budget.threads)
             partial.replace(out)
+
+
+def baseline_output(policy: str, out_dir: Path) -> Path:
+    return out_dir / f"x150-{policy}.json"
 
 
 def baseline(policy: str, budget: Budget, out_dir: Path, children: Children) -> None:
     """The random walk, greedy and the oracle on zero-shot x (Fig. 9's reference lines)."""
-    out = out_dir / f"x150-{policy}.json"
+    out = baseline_output(policy, out_dir)
     if out.is_file():
         return
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from mapf.commands import reproduce_plots as plots
-from mapf.commands.reproduce_jobs import BASELINES
+from mapf.commands.reproduce_jobs import BASELINES, baseline_output
 from mapf.commands.reproduce_plan import (
     ABLATIONS,
     METHODS,
@@ -23,6 +23,7 @@ from mapf.commands.reproduce_plan import (
     Job,
     plan,
 )
+from mapf.world.render import plot_completion
 
 Result = dict[str, Any]
 
@@ -147,14 +148,14 @@ def _fig9(grid: Grid, b: Budget) -> list[str]:
              _fmt(grid.value("x150.json", "steps_to_85", method=m, **main), 0),
              _fmt(PAPER_X150.get(m), 2)] for m in METHODS]
     for policy in BASELINES:
-        data = _read(grid.out / "baselines" / f"x150-{policy}.json")
+        data = _read(baseline_output(policy, grid.out / "baselines"))
         if data is not None:
             lines[policy] = data.get("curve", [])
         rows.append([policy, _fmt(data["completion"] if data else None),
                      _fmt(data.get("steps_to_85") if data else None, 0), "—"])
     size = b.zero_shot_size
-    plots.curves(grid.out / "fig9.png", {k: v for k, v in lines.items() if v},
-                 f"x, {size}×{size}, {b.zero_shot_agents} agents")
+    plot_completion({k: v for k, v in lines.items() if v}, grid.out / "fig9.png",
+                    f"x, {size}×{size}, {b.zero_shot_agents} agents")
     gifs = " ".join(f"[{m}](runs/{Job(m, b.main_k, seed=b.seeds[0]).name}/x150.gif)"
                     for m in METHODS)
     return [f"## Fig. 9: zero-shot x at {size}×{size} with {b.zero_shot_agents} agents", "",

@@ -6,6 +6,7 @@ commits, so they are rebuilt only then; per step only the agents' gathers are pa
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,9 +29,10 @@ class WorldView:
     """What the extra views read of the world at one step (arrays owned by the world)."""
 
     goal_team: np.ndarray  # int64 (H, W), -1 = no goal
-    open_goals: np.ndarray  # bool (H, W): uncovered goals of any team
-    seen: np.ndarray  # bool (H, W): open goals the views show (the due ones when staged)
-    blocked: np.ndarray  # bool (H, W): obstacles and committed agents
+    # The maps only a rebuild of the tables reads (after a commit), built only then:
+    open_goals: Callable[[], np.ndarray]  # bool (H, W): uncovered goals of any team
+    seen: Callable[[], np.ndarray]  # bool (H, W): open goals the views show (due, if staged)
+    blocked: Callable[[], np.ndarray]  # bool (H, W): obstacles and committed agents
     positions: np.ndarray  # int64 (n, 2)
     teams: np.ndarray  # int64 (n,)
     committed: np.ndarray  # bool (n,)
@@ -93,15 +95,16 @@ class ExtraViews:
         cfg = self.config
         teams = range(cfg.n_teams)
         own = [view.goal_team == team for team in teams]
+        seen = view.seen()
         if cfg.far_scales:
-            shown = [g & view.seen for g in own]
+            shown = [g & seen for g in own]
             self._goals = [summed_area(g) for g in shown]
             if cfg.far_depth:
                 self._depths = [summed_area(np.where(g, self.depth, 0)) for g in shown]
             if cfg.far_pending:
-                hidden = view.open_goals & ~view.seen
+                hidden = view.open_goals() & ~seen
                 self._pending = [summed_area(g & hidden) for g in own]
         if cfg.route_view:
-            free = ~view.blocked
-            self._routes = [grid_distance(g & view.seen & free, free) for g in own]
+            free = ~view.blocked()
+            self._routes = [grid_distance(g & seen & free, free) for g in own]
         self._tables_at = view.n_covered

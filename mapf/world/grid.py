@@ -315,8 +315,8 @@ class GridWorld:
                   out=feats[:, 8])
         if self._extra.width:
             feats[:, N_FEATURES:] = self._extra.features(WorldView(
-                goal_team=self._goal_team, open_goals=self.open_goals(),
-                seen=self.goals_in_view(), blocked=self.blocked_for_good(),
+                goal_team=self._goal_team, open_goals=self.open_goals,
+                seen=self.goals_in_view, blocked=self.blocked_for_good,
                 positions=self._positions(), teams=self._teams, committed=self._committed,
                 n_covered=self._n_covered))
         spatial = spatial.reshape(n, 2, self._n_channels, v, v)
