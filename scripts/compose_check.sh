@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Validate deploy/compose.yaml and deploy/compose.agents.yaml with `docker-compose config`
+# Validate deploy/compose.yaml, compose.agents.yaml and compose.team.yaml with `docker-compose config`
 # (no Docker engine needed). Installs Debian's docker-compose (1.29) if it is missing: the
 # PyPI package does not install on Python 3.11.
 #   bash scripts/compose_check.sh            # install if needed, then check both files
@@ -32,5 +32,7 @@ for f in deploy/compose.yaml deploy/compose.agents.yaml; do
 done
 docker-compose -f deploy/compose.agents.yaml --profile router config -q
 echo "compose_check: deploy/compose.agents.yaml --profile router ok"
+MAPF_TEAM=1 docker-compose -f deploy/compose.team.yaml --env-file deploy/.env.example config -q
+echo "compose_check: deploy/compose.team.yaml (MAPF_TEAM=1) ok"
 docker-compose -f deploy/compose.yaml -f deploy/compose.local.yaml config -q
 echo "compose_check: deploy/compose.yaml + deploy/compose.local.yaml ok"

@@ -186,7 +186,7 @@ class Shell:
         with self._metrics_lock:
             msg = MetricsMsg(
                 **self.stamp(self.metrics_key), service=self.service, id=self.id,
-                counters=self.metrics_counters(),
+                counters=self.metrics_counters(), team=self.settings.team,
                 episode_result=dict(episode_result) if episode_result is not None else None,
             )
             data = encode(msg)
@@ -214,7 +214,7 @@ class Shell:
     def _snapshot_payload(self) -> bytes:
         msg = MetricsMsg(
             **self.stamp("query"), service=self.service, id=self.id,
-            counters=self.metrics_counters(),
+            counters=self.metrics_counters(), team=self.settings.team,
         )
         return encode(msg)
 

@@ -14,6 +14,7 @@ import zenoh
 
 from mapf.commands.targets import TARGET, RunAverage, write_network
 from mapf.learn.ensemble import init_flat
+from mapf.learn.evaluate import Network
 from mapf.learn.presets import TrainConfig
 from mapf.learn.runner import net_spec
 from mapf.rundir import RunDir, write_json_atomic
@@ -45,7 +46,11 @@ class Monitor:
         self.seqs = SeqTracker()  # gaps in metrics seq = episode lines we never saw
         # Large queue: a burst of episode results while we write TensorBoard must not drop.
         self.metrics = BoundedSubscriber(session, keys.all_metrics(), maxsize=65_536)
-        self.targets = BoundedSubscriber(session, keys.target(team), maxsize=8)
+        # One team: the run's. Several: teams "0" … "N-1" (as the env worker names them),
+        # each with its own θ⁻; team 0's leads (target_version, target.pt's `flat`).
+        self.team_ids = [team] if cfg.teams == 1 else [str(t) for t in range(cfg.teams)]
+        self.targets = [BoundedSubscriber(session, keys.target(t), maxsize=8)
+                        for t in self.team_ids]
         self.ctl = BoundedSubscriber(session, keys.ctl("stop"), maxsize=16)
         self.alive = LivelinessWatcher(session, keys.all_alive())
         self.latest: dict[tuple[str, str], dict[str, int | float]] = {}
@@ -56,8 +61,8 @@ class Monitor:
         self.alive_since: dict[str, float] = {}  # service id → when its token last appeared
         self.episodes = 0
         self.env_steps0 = self.updates0 = 0  # where a resumed run stood: rates count from here
-        self.target_version = -1
-        self.target_flat: torch.Tensor | None = None
+        self.versions: dict[str, int] = {}  # each team's newest θ⁻ version …
+        self.flats: dict[str, torch.Tensor] = {}  # … and that θ⁻
         self.stop_asked: str | None = None  # reason of a ctl/stop seen on the run
         self.start: float | None = None
 
@@ -103,13 +108,14 @@ class Monitor:
             self.latest[who] = dict(msg.counters)
             if msg.service == ENV_WORKER and msg.episode_result is not None:
                 records.append(self._record(dict(msg.episode_result)))
-        newest: TargetMsg | None = None
-        for r in self.targets.drain():
-            t = self.rejections.decode(TargetMsg, r.key, r.payload)
-            if t is not None and (newest is None or t.version > newest.version):
-                newest = t
-        if newest is not None:
-            self.take_target(newest)
+        for sub in self.targets:
+            newest: TargetMsg | None = None
+            for r in sub.drain():
+                t = self.rejections.decode(TargetMsg, r.key, r.payload)
+                if t is not None and (newest is None or t.version > newest.version):
+                    newest = t
+            if newest is not None:
+                self.take_target(newest)
         for r in self.ctl.drain():
             c = self.rejections.decode(CtlMsg, r.key, r.payload)
             if c is not None:
@@ -124,6 +130,7 @@ class Monitor:
         return float(np.mean(vals)) if vals else None
 
     def _record(self, result: dict[str, Any]) -> dict[str, Any]:
+        result = fold_team_results(result, len(self.team_ids))
         self.episodes += 1
         self.start_clock()
         assert self.start is not None
@@ -149,32 +156,55 @@ class Monitor:
         return rec
 
     # ---- θ⁻ --------------------------------------------------------------------------------
+    @property
+    def target_version(self) -> int:
+        """The lead team's newest θ⁻ version; -1 before any."""
+        return self.versions.get(self.team_ids[0], -1)
+
+    @property
+    def target_flat(self) -> torch.Tensor | None:
+        return self.flats.get(self.team_ids[0])
+
     def fetch_target(self, timeout_s: float = 2.0) -> None:
-        """Ask the averager for its newest θ⁻ (a broadcast may have been lost or not yet seen)."""
-        for r in query(self.session, self.keys.target(self.team), timeout_s=timeout_s):
-            if r.kind == "reply":
-                t = self.rejections.decode(TargetMsg, r.key, r.payload)
-                if t is not None:
-                    self.take_target(t)
+        """Ask each averager for its newest θ⁻ (a broadcast may have been lost or not seen)."""
+        for team in self.team_ids:
+            for r in query(self.session, self.keys.target(team), timeout_s=timeout_s):
+                if r.kind == "reply":
+                    t = self.rejections.decode(TargetMsg, r.key, r.payload)
+                    if t is not None:
+                        self.take_target(t)
 
     def take_target(self, t: TargetMsg) -> None:
-        if t.team != self.team or t.spec != self.spec:
+        if t.team not in self.team_ids or t.spec != self.spec:
             log.warning("ignoring θ⁻ of team %r spec %r", t.team, t.spec)
             return
-        if t.version <= self.target_version:
+        if t.version <= self.versions.get(t.team, -1):
             return
-        self.target_version = t.version
-        self.target_flat = torch.from_numpy(np.array(t.theta, dtype=np.float32))
+        self.versions[t.team] = t.version
+        self.flats[t.team] = torch.from_numpy(np.array(t.theta, dtype=np.float32))
         self.save_target()
 
     def ensure_target(self) -> torch.Tensor:
-        """θ⁻ for evaluation; without any broadcast, version 0 (the common initial network)."""
-        if self.target_flat is None:
-            log.warning("no θ⁻ received from the averager; target.pt holds version 0")
-            self.target_version = 0
-            self.target_flat = init_flat(net_spec(self.cfg), self.cfg.seed)
+        """The lead team's θ⁻ for evaluation (`ensure_targets` gives every team's)."""
+        return self.ensure_targets()[0]
+
+    def ensure_targets(self) -> list[torch.Tensor]:
+        """Each team's θ⁻; a team without any broadcast gets version 0 (the common initial
+        network)."""
+        missing = [t for t in self.team_ids if t not in self.flats]
+        if missing:
+            log.warning("no θ⁻ received from the averager of team(s) %s; they evaluate "
+                        "version 0", ", ".join(missing))
+            for t in missing:
+                self.versions[t] = 0
+                self.flats[t] = init_flat(net_spec(self.cfg), self.cfg.seed)
             self.save_target()
-        return self.target_flat
+        return [self.flats[t] for t in self.team_ids]
+
+    def networks(self) -> Network | list[Network]:
+        """What evaluation drives bodies with: θ⁻, or each team's θ⁻ with several teams."""
+        flats: list[Network] = list(self.ensure_targets())
+        return flats[0] if len(flats) == 1 else flats
 
     def offer_target(self, average: RunAverage, fraction: float) -> None:
         """The newest θ⁻ into the run's θ̄, and average.pt rewritten when it was taken."""
@@ -182,11 +212,16 @@ class Monitor:
             average.save(int(self.total(ENV_WORKER, "env_steps")))
 
     def save_target(self) -> None:
-        """target.pt in `train --local`'s format (what `mapf eval` loads), written atomically."""
-        assert self.target_flat is not None
-        write_network(self.run_dir.path / TARGET, self.target_flat, net_spec(self.cfg),
+        """target.pt in `train --local`'s format (what `mapf eval` loads), written atomically;
+        with several teams once every team has one, team 0's as `flat` and all as
+        `team_flats`."""
+        if len(self.flats) < len(self.team_ids):
+            return
+        flats = [self.flats[t] for t in self.team_ids]
+        teams = {"team_flats": flats} if len(flats) > 1 else {}
+        write_network(self.run_dir.path / TARGET, flats[0], net_spec(self.cfg),
                       version=self.target_version, k=self.cfg.k,
-                      env_steps=int(self.total(ENV_WORKER, "env_steps")))
+                      env_steps=int(self.total(ENV_WORKER, "env_steps")), **teams)
 
     # ---- the end ---------------------------------------------------------------------------
     def summary(self) -> dict[str, Any]:
@@ -213,4 +248,17 @@ class Monitor:
         write_json_atomic(path, data)
 
     def close(self) -> None:
-        undeclare_all(self.metrics, self.targets, self.ctl, self.alive)
+        undeclare_all(self.metrics, *self.targets, self.ctl, self.alive)
+
+
+def fold_team_results(result: dict[str, Any], teams: int) -> dict[str, Any]:
+    """An env worker's team<t>_completion / team<t>_reward_per_agent scalars as the lists
+    `train --local` writes (team_completion, team_reward_per_agent)."""
+    if teams == 1:
+        return result
+    out = dict(result)
+    for name in ("completion", "reward_per_agent"):
+        keys = [f"team{t}_{name}" for t in range(teams)]
+        if all(k in out for k in keys):
+            out[f"team_{name}"] = [out.pop(k) for k in keys]
+    return out

@@ -48,6 +48,9 @@ def add_parser(sub: Any) -> None:
         "--set", action="append", default=[], metavar="KEY=VALUE",
         help="override any preset field, e.g. --set lr=1e-3 --set hidden=[256,256]",
     )
+    p.add_argument("--teams", type=positive_int, default=None,
+                   help="teams sharing the world (1-5; default the preset's), each with its own "
+                        "slots, replay and θ⁻ (the same as --set teams=N)")
     p.add_argument("--threads", type=positive_int, default=None,
                    help="torch threads (default: torch's; use 1 when sharing the cores)")
     p.add_argument("--no-eval", action="store_true", help="skip the final evaluation")
@@ -108,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         base = get_preset(args.preset)
         cfg = apply_overrides(base, args.set, seed=args.seed, episodes=args.episodes,
-                              method=args.method)
+                              method=args.method, teams=args.teams)
         out = args.out or Path("runs") / f"{cfg.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     runner = LocalRunner(cfg, device=args.device)
     if args.resume:

@@ -42,6 +42,9 @@ def add_arguments(p: Any) -> None:
     p.add_argument("--seed", type=non_negative_int, default=None)
     p.add_argument("--episodes", type=positive_int, default=None,
                    help="override the preset's episode count")
+    p.add_argument("--teams", type=positive_int, default=None,
+                   help="teams sharing the world (1-5; default the preset's): each its own "
+                        "replay, averager and --agent-workers agent workers")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override any preset field, e.g. --set lr=1e-3")
     p.add_argument("--no-eval", action="store_true", help="skip the final evaluation")

@@ -113,14 +113,16 @@ def up(
         print(f"mapf up: {failure}", file=sys.stderr)
         return 1
     monitor.offer_target(average, 1.0)
-    target = average.network(monitor.ensure_target())
+    target = (average.network(monitor.ensure_target()) if plan.cfg.teams == 1
+              else monitor.networks())
     print(f"stopped at episode {monitor.episodes}, {int(monitor.total(ENV_WORKER, 'env_steps'))} "
           f"env steps, θ⁻ version {monitor.target_version}; run in {run_dir.path}", flush=True)
     if no_eval or monitor.episodes == 0:
         return 0
     stopper.restore()  # a second Ctrl-C may interrupt the evaluation
     try:
-        print(f"evaluating {average.describe()}", flush=True)
+        print(f"evaluating {average.describe()}" if plan.cfg.teams == 1 else
+              f"evaluating each of the {plan.cfg.teams} teams' own θ⁻", flush=True)
         print(json.dumps(final_evaluation(run_dir.path, target, plan.cfg)))
     except KeyboardInterrupt:
         print("mapf up: final evaluation interrupted", file=sys.stderr)
@@ -249,7 +251,7 @@ def log_probe(monitor: Monitor, probe: ZeroShotProbe, start: float) -> None:
     """One zero-shot record of the newest θ⁻ in metrics.jsonl and TensorBoard, and a line."""
     env_steps = int(monitor.total(ENV_WORKER, "env_steps"))
     record = probe.record(
-        monitor.ensure_target(), monitor.cfg, episode=monitor.episodes, env_steps=env_steps,
+        monitor.networks(), monitor.cfg, episode=monitor.episodes, env_steps=env_steps,
         wall_s=time.monotonic() - start, target_version=monitor.target_version,
     )
     monitor.run_dir.log(record, env_steps)

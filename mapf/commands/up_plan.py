@@ -122,15 +122,21 @@ def make_plan(args: argparse.Namespace) -> Plan:
 
     # Every service that keeps state keeps it in the run directory: `--resume` continues it.
     state = str(up_resume.state_dir(out))
-    services = [
-        spec(REPLAY, "replay", checkpoint_dir=str(up_resume.replay_dir(out))),
-        spec(TARGET_AVERAGER, "target_averager", state_dir=state),
-    ]
-    pins = agent_cpus(args.agent_workers, args.agent_threads, args.pin)
-    for i, n in enumerate(split_slots(cfg.slots, args.agent_workers)):
-        pin = {} if pins[i] is None else {"cpus": str(pins[i])}
-        services.append(spec(AGENT_WORKER, f"agent_worker-{i}", slots=str(n), device=args.device,
-                             torch_threads=str(args.agent_threads), state_dir=state, **pin))
+    services: list[ServiceSpec] = []
+    pins = agent_cpus(args.agent_workers * cfg.teams, args.agent_threads, args.pin)
+    for t in range(cfg.teams):  # each team its own replay, averager and agent workers
+        team, suffix = str(t), f"-team{t}" if t else ""  # team 0 keeps the one-team names
+        services += [
+            spec(REPLAY, f"replay{suffix}", team=team,
+                 checkpoint_dir=str(up_resume.replay_dir(out, t))),
+            spec(TARGET_AVERAGER, f"target_averager{suffix}", team=team, state_dir=state),
+        ]
+        for i, n in enumerate(split_slots(cfg.slots, args.agent_workers)):
+            pin = pins[t * args.agent_workers + i]
+            services.append(spec(AGENT_WORKER, f"agent_worker{suffix}-{i}", team=team,
+                                 slots=str(n), device=args.device,
+                                 torch_threads=str(args.agent_threads), state_dir=state,
+                                 **({} if pin is None else {"cpus": pin})))
     per_env = math.ceil(cfg.episodes / args.env_workers)  # the supervisor also stops at the total
     for i in range(args.env_workers):
         services.append(spec(ENV_WORKER, f"env_worker-{i}", env_id=f"env-{i}",
@@ -161,13 +167,11 @@ def run_config(
     its preset, overrides and run id; only --episodes (the run's total) may change."""
     if args.resume is None:
         base = get_preset(args.preset or "small")
-        cfg = apply_overrides(base, args.set, seed=args.seed, episodes=args.episodes)
+        cfg = apply_overrides(base, args.set, seed=args.seed, episodes=args.episodes,
+                              teams=args.teams)
         if cfg.method != "mapf-dqn" or cfg.ablated:
             raise ValueError(f"method {cfg.method!r} and the ablations train in process only: "
                              "use `mapf train --local --method …` (the services run mapf-dqn)")
-        if cfg.teams > 1:
-            raise ValueError(f"teams={cfg.teams}: several teams train in process only so far "
-                             "(`mapf train --local --set teams=N`); the services run one team")
         out = args.out or Path("runs") / f"{cfg.name}-up-{time.strftime('%Y%m%d-%H%M%S')}"
         return base, cfg, Path(out), None
     out = Path(args.resume)
@@ -175,7 +179,8 @@ def run_config(
     fixed = {"--set": args.set, "--seed": args.seed is not None,
              "--preset": args.preset not in (None, saved.cfg.name),
              "--out": args.out is not None and Path(args.out).resolve() != out.resolve(),
-             "--run": args.run not in (None, saved.run)}
+             "--run": args.run not in (None, saved.run),
+             "--teams": args.teams not in (None, saved.cfg.teams)}
     clash = [name for name, given in fixed.items() if given]
     if clash:
         raise ValueError(f"--resume {out}: {', '.join(clash)} would change the run; it goes on "

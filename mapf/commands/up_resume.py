@@ -19,8 +19,9 @@ def state_dir(out: Path) -> Path:
     return Path(out).resolve() / CHECKPOINT / SERVICES_DIR
 
 
-def replay_dir(out: Path) -> Path:
-    return Path(out).resolve() / CHECKPOINT / "replay"
+def replay_dir(out: Path, team: int = 0) -> Path:
+    """A team's replay checkpoints (team 0's keeps the one-team name)."""
+    return Path(out).resolve() / CHECKPOINT / f"replay{team or ''}"
 
 
 def holds_state(run_dir: Path) -> bool:

@@ -253,6 +253,9 @@ class MetricsMsg(Message):
     service: Id
     id: Id
     counters: Annotated[dict[Name, int | float], Field(max_length=4096)]
+    # The sender's team (MAPF_TEAM): how a multi-team env worker sorts its agent workers.
+    # Optional, so a sender that predates it still decodes (it then serves team "0").
+    team: Id | None = None
     episode_result: Annotated[dict[Name, Scalar], Field(max_length=4096)] | None = None
 
 

@@ -19,7 +19,7 @@ from services.counters import Latencies
 from services.env_worker.exchange import Exchange, StepObs
 from services.env_worker.frames import FrameSender
 from services.env_worker.settings import EnvSettings
-from services.env_worker.workers import WorkerDirectory, assign_bodies
+from services.env_worker.workers import WorkerDirectory, assign_team_bodies
 
 
 class EnvWorker:
@@ -29,6 +29,9 @@ class EnvWorker:
         self.s, self.shell = s, shell
         self.cfg = s.train_config()
         self.env_id = s.env_id or s.service_id
+        # One team: the run's (MAPF_TEAM). Several: teams "0" … "N-1", one world, each team's
+        # bodies driven only by that team's agent workers (DESIGN §4's isolation).
+        self.teams = [s.team] if self.cfg.teams == 1 else [str(t) for t in range(self.cfg.teams)]
         seed = s.seed if s.seed is not None else self.cfg.seed + zlib.crc32(self.env_id.encode())
         self.rng = np.random.default_rng(seed)
         self.world = GridWorld(world_config(self.cfg), seed=seed)
@@ -73,7 +76,7 @@ class EnvWorker:
             if t_end is not None and time.monotonic() >= t_end:
                 break
             workers = self._wait_for_workers()
-            if workers:
+            if workers is not None:
                 result = self.run_episode(workers)
                 if result is not None:
                     self.save_state()  # first: a kill after the metrics loses no episode
@@ -113,35 +116,42 @@ class EnvWorker:
 
     def _resume_step(self) -> int:
         """Start the global step at θ⁻'s version × τ, so a restarted env keeps the rounds going."""
-        replies = query(self.shell.session, self.shell.keys.target(self.s.team), timeout_s=2)
+        replies = query(self.shell.session, self.shell.keys.target(self.teams[0]), timeout_s=2)
         for r in replies:
             msg = self.shell.rejections.decode(TargetMsg, r.key, r.payload)
             if msg is not None:
                 return msg.version * self.cfg.target_every
         return 0
 
-    def _wait_for_workers(self) -> dict[str, int]:
+    def _wait_for_workers(self) -> list[dict[str, int]] | None:
+        """Each team's ready workers ({worker: slots}), or None while some team has none."""
         self.shell.poll_ctl()
         self.exchange.discard_acts()  # late ones from the last episode: counted, not kept
-        workers = self.directory.ready()
-        if not workers:
-            self.shell.counters.inc("waits_for_workers")
-            self.shell.wait(0.5)
-        return workers
+        if len(self.teams) == 1:  # every agent worker of the run drives the one team
+            by_team = [self.directory.ready()]
+        else:
+            ready = self.directory.ready_by_team(self.teams)
+            by_team = [ready[t] for t in self.teams]
+        if all(by_team):
+            return by_team
+        self.shell.counters.inc("waits_for_workers")
+        self.shell.wait(0.5)
+        return None
 
     def epsilon(self) -> float:
         c = self.cfg
         return linear_epsilon(self.episode, c.eps_start, c.eps_end, c.eps_decay_episodes)
 
-    def run_episode(self, workers: dict[str, int]) -> dict[str, Any] | None:
+    def run_episode(self, by_team: list[dict[str, int]]) -> dict[str, Any] | None:
         """One episode; None if a stop interrupted it."""
         eps = self.epsilon()
         obs = reset_training_episode(self.world, self.cfg, self.rng)
         n = self.world.n_agents
-        offset = int(self.rng.integers(0, max(sum(workers.values()), 1)))
-        names, owner, slots = assign_bodies(n, workers, offset)
+        offsets = [int(self.rng.integers(0, max(sum(w.values()), 1))) for w in by_team]
+        names, owner, slots = assign_team_bodies(self.world.teams, by_team, offsets)
         rewards, terminal = np.zeros(n, np.float32), np.zeros(n, bool)
         reported = np.ones(n, bool)  # bodies that acted last step (all at step 0)
+        team_reward = np.zeros(len(self.teams))
         total_reward, collisions, missing = 0.0, 0, 0
         while True:
             t0 = time.monotonic()
@@ -163,6 +173,9 @@ class EnvWorker:
             terminal = result.committed | (result.done and not result.truncated)
             obs, rewards, reported = result.obs, result.rewards, active
             total_reward += float(result.rewards.sum())
+            if len(self.teams) > 1:
+                team_reward += np.bincount(self.world.teams, weights=result.rewards,
+                                           minlength=len(self.teams))
             collisions += result.collisions
             if result.done:
                 self.exchange.finish(
@@ -176,6 +189,7 @@ class EnvWorker:
         self.boundary = self._rng_states()
         completion = self.world.completion()
         return {
+            **self._team_results(team_reward),
             "env": self.env_id, "team": self.s.team, "episode": self.episode,
             "global_step": self.global_step,
             "epsilon": eps, "size": self.world.height, "agents": n, "steps": self.world.t,
@@ -183,6 +197,18 @@ class EnvWorker:
             "reward_per_agent": total_reward / max(n, 1), "collisions": collisions,
             "missing_actions": missing, "workers": len(names),
         }
+
+    def _team_results(self, team_reward: np.ndarray) -> dict[str, float]:
+        """team<t>_completion and team<t>_reward_per_agent with several teams (an episode
+        result holds scalars only; the monitor folds them into the in-process lists)."""
+        if len(self.teams) == 1:
+            return {}
+        bodies = np.bincount(self.world.teams, minlength=len(self.teams))
+        out: dict[str, float] = {}
+        for t, c in enumerate(self.world.team_completion()):
+            out[f"team{t}_completion"] = float(c)
+            out[f"team{t}_reward_per_agent"] = float(team_reward[t]) / max(int(bodies[t]), 1)
+        return out
 
 
 def run(settings: EnvSettings, shell: Shell) -> int:

@@ -25,6 +25,7 @@ ROOT = Path(__file__).resolve().parents[2]
 DEPLOY = ROOT / "deploy"
 COMPOSE = DEPLOY / "compose.yaml"
 AGENTS = DEPLOY / "compose.agents.yaml"
+TEAM_FILE = DEPLOY / "compose.team.yaml"  # one more team of a multi-team run
 LOCAL = DEPLOY / "compose.local.yaml"  # override for hosts with no image registry
 ENV_EXAMPLE = DEPLOY / ".env.example"
 ROUTER_CONF = DEPLOY / "zenoh" / "router.json5"

@@ -50,9 +50,16 @@ def readme_commands(text: str) -> list[list[str]]:
     return out
 
 
-def scaled(args: list[str]) -> list[str]:
-    """The same command with tiny budgets: flag values from SCALED, grids of at most 32."""
+def scaled(args: list[str], evaluated: set[str] | None = None) -> list[str]:
+    """The same command with tiny budgets: flag values from SCALED, grids of at most 32.
+
+    `evaluated` holds the commands (train, up) whose final evaluation already ran once: later
+    runs skip it (the same code, ~40 s of 150×150 episodes each), and it is updated here."""
     out = list(args)
+    if evaluated is not None and out[0] in ("train", "up") and "--resume" not in out:
+        if out[0] in evaluated and "--no-eval" not in out:
+            out.append("--no-eval")
+        evaluated.add(out[0])
     for i, word in enumerate(out[:-1]):
         if word in SCALED and not (word == "--agents" and "=" in out[i + 1]):
             out[i + 1] = SCALED[word]
@@ -108,8 +115,9 @@ def test_readme_examples_run(tmp_path: Path) -> None:
     commands += [c for c in readme_commands((ROOT / "docs" / "usage.md").read_text())
                  if c not in commands]
     (tmp_path / "examples").symlink_to(ROOT / "examples")
+    evaluated: set[str] = set()
     for args in commands:
-        args = existing_snapshot(scaled(args), tmp_path)
+        args = existing_snapshot(scaled(args, evaluated), tmp_path)
         if args[0] == "router":
             run_router(args, tmp_path)
             continue

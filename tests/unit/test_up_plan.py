@@ -88,13 +88,38 @@ def test_plan_gives_each_agent_worker_its_own_cores(
     assert not any("MAPF_CPUS" in s.env for s in plan.services if s.service != "agent_worker")
 
 
+def test_each_team_gets_its_own_replay_averager_and_agent_workers(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from mapf.cli import build_parser
+    from mapf.commands import up_plan, up_resume
+
+    monkeypatch.setattr(up_plan.os, "sched_getaffinity", lambda pid: {0, 1, 2, 3})
+    args = build_parser().parse_args(["up", "--preset", "tiny", "--teams", "2",
+                                      "--agent-workers", "2", "--out", str(tmp_path)])
+    plan = up_plan.make_plan(args)
+    team_of = {s.id: s.env["MAPF_TEAM"] for s in plan.services}
+    assert team_of == {
+        "replay": "0", "target_averager": "0", "agent_worker-0": "0", "agent_worker-1": "0",
+        "replay-team1": "1", "target_averager-team1": "1", "agent_worker-team1-0": "1",
+        "agent_worker-team1-1": "1", "env_worker-0": "0",
+    }
+    by_id = {s.id: s for s in plan.services}
+    assert json.loads(by_id["env_worker-0"].env["MAPF_PRESET_OVERRIDES"])["teams"] == 2
+    dirs = {by_id[r].env["MAPF_CHECKPOINT_DIR"] for r in ("replay", "replay-team1")}
+    assert dirs == {str(up_resume.replay_dir(tmp_path, 0)), str(up_resume.replay_dir(tmp_path, 1))}
+    assert len(dirs) == 2  # each team's replay checkpoints apart
+    cpus = [s.env.get("MAPF_CPUS") for s in plan.services if s.service == "agent_worker"]
+    assert cpus == ["0", "1", "2", "3"]  # four agent workers, a core each
+
+
 @pytest.mark.parametrize("argv, message", [
     (["--agent-workers", "9"], "only 8 slots"),
     (["--listen", "localhost"], "expected an endpoint"),
     (["--listen", "tcp/127.0.0.1:0"], "give a port"),
     (["--set", "method=centralised", "--set", "k=2"], "train in process only"),
     (["--set", "central_replay=false"], "train in process only"),
-    (["--set", "teams=2"], "in process only so far"),
+    (["--teams", "6"], "teams"),
 ])
 # Counts below 1 stop at parse time (tests/unit/test_cli_errors.py); these need the plan.
 def test_bad_arguments_are_refused_before_anything_starts(
