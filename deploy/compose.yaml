@@ -2,6 +2,8 @@
 # variables (docs/services.md lists every one; deploy/.env.example documents these).
 #   docker compose -f deploy/compose.yaml --env-file deploy/.env.example up --scale agent_worker=3
 # Agent workers on other machines join with deploy/compose.agents.yaml (MAPF_HUB=tcp/<this-host>:7447).
+# Several teams: MAPF_PRESET_OVERRIDES='{"teams": N}' everywhere; this file runs team 0 and the
+# env worker, deploy/compose.team.yaml each further team (docs/deploy.md, "Several teams").
 # Validated with `docker-compose config` (scripts/compose_check.sh, tests/deploy).
 #
 # `${VAR:-default}` takes the shell's or the --env-file's value, else the default, which is
