@@ -32,6 +32,7 @@ class EnvWorker:
         # One team: the run's (MAPF_TEAM). Several: teams "0" … "N-1", one world, each team's
         # bodies driven only by that team's agent workers (DESIGN §4's isolation).
         self.teams = [s.team] if self.cfg.teams == 1 else [str(t) for t in range(self.cfg.teams)]
+        self.missing_teams: tuple[str, ...] = ()  # teams last seen without an agent worker
         seed = s.seed if s.seed is not None else self.cfg.seed + zlib.crc32(self.env_id.encode())
         self.rng = np.random.default_rng(seed)
         self.world = GridWorld(world_config(self.cfg), seed=seed)
@@ -133,7 +134,12 @@ class EnvWorker:
             ready = self.directory.ready_by_team(self.teams)
             by_team = [ready[t] for t in self.teams]
         if all(by_team):
+            self.missing_teams = ()
             return by_team
+        missing = tuple(t for t, w in zip(self.teams, by_team, strict=True) if not w)
+        if len(self.teams) > 1 and missing != self.missing_teams:
+            self.missing_teams = missing  # logged once each time the set changes
+            self.shell.log.info("waiting for an agent worker of team(s) %s", ", ".join(missing))
         self.shell.counters.inc("waits_for_workers")
         self.shell.wait(0.5)
         return None
