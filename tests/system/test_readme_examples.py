@@ -25,7 +25,9 @@ pytestmark = [pytest.mark.slow, pytest.mark.timeout(1500)]
 # Flag → value that keeps a tiny run tiny (sizes stay at least what their patterns need).
 SCALED = {"--preset": "tiny", "--minutes": "0.15", "--steps": "20", "--episodes": "1",
           "--agents": "20", "--repeats": "1", "--workers": "2", "--slots": "8", "--rounds": "2"}
-BENCH_EXTRA = {"world": ["--steps", "5"], "replay": ["--messages", "20", "--samples", "10"]}
+BENCH_EXTRA = {"world": ["--steps", "5"], "replay": ["--messages", "20", "--samples", "10"],
+               "scaling": ["--quick", "--steps", "3", "--runner-seconds", "3"],
+               "learner": ["--updates", "5", "--repeats", "1"]}
 
 
 def readme_commands(text: str) -> list[list[str]]:
@@ -65,6 +67,8 @@ def scaled(args: list[str], evaluated: set[str] | None = None) -> list[str]:
             out[i + 1] = SCALED[word]
         elif word == "--size":
             out[i + 1] = str(min(int(out[i + 1]), 32))
+    if out[0] == "train" and "--minutes" not in out:
+        out += ["--minutes", SCALED["--minutes"]]  # a run (or a resume) to its episode count
     if out[0] in ("train", "up") and "--zero-shot-every" not in out:
         out += ["--zero-shot-every", "0.05"]  # a probe, and a θ⁻ snapshot, within the run
     if out[0] == "train" and "--method" in out and "--no-eval" not in out:
