@@ -79,6 +79,21 @@ check_disk() {
     "(free some: \`docker image prune\`, \`bash $0 clean\`)"
 }
 
+# Containers, networks and volumes of scenario projects (mapf-e2e-*) that an interrupted run
+# left behind: a restarted engine brings their containers back, and they hold the ports.
+remove_stale_projects() {
+  local project
+  for project in $(docker ps -a --format '{{.Label "com.docker.compose.project"}}' | sort -u); do
+    case "$project" in mapf-e2e-*) ;; *) continue ;; esac
+    log "removing $project, left by an interrupted run"
+    docker ps -aq --filter "label=com.docker.compose.project=$project" | xargs -r docker rm -f >/dev/null
+    docker network ls -q --filter "label=com.docker.compose.project=$project" \
+      | xargs -r docker network rm >/dev/null
+    docker volume ls -q --filter "label=com.docker.compose.project=$project" \
+      | xargs -r docker volume rm >/dev/null
+  done
+}
+
 stop_engine() {
   [ -f "$STATE/dockerd.pid" ] || return 0
   local pid
@@ -144,6 +159,7 @@ build_image() {
 prepare() {
   bash scripts/compose_check.sh --install
   start_engine
+  remove_stale_projects
   local mode=official wheel=""
   if ! docker image inspect "$OFFICIAL_IMAGE" >/dev/null 2>&1 \
       && ! timeout 60 docker pull -q "$OFFICIAL_IMAGE" >/dev/null 2>&1; then

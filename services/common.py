@@ -5,6 +5,7 @@ from __future__ import annotations
 import faulthandler
 import importlib
 import logging
+import os
 import signal
 import sys
 import threading
@@ -42,9 +43,20 @@ def load_or_exit(cls: type[S]) -> S:
         raise SystemExit(EXIT_SETTINGS) from None
 
 
-def stop_on_signals(stop: threading.Event | None = None) -> threading.Event:
+class StopEvent(threading.Event):
+    """A threading.Event that remembers when it was first set (to time a service's stop)."""
+
+    set_at: float | None = None
+
+    def set(self) -> None:
+        if self.set_at is None:
+            self.set_at = time.monotonic()
+        super().set()
+
+
+def stop_on_signals(stop: StopEvent | None = None) -> StopEvent:
     """An event set by the first SIGTERM/SIGINT; a second one gets the default (hard) action."""
-    stop = stop if stop is not None else threading.Event()
+    stop = stop if stop is not None else StopEvent()
 
     def handler(signum: int, frame: FrameType | None) -> None:
         # Defaults back first: a second signal arriving inside stop.set() would otherwise run
@@ -249,6 +261,18 @@ class Shell:
         self.close()
 
 
+def exit_now(code: int) -> None:
+    """Exit once the service has closed: flush the logs and skip the interpreter's teardown.
+
+    By then every file is written and the session is closed; what is left is unloading torch
+    (~0.5 s of CPU per process, seen: five services exiting at once on two cores took 2 s).
+    """
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 def service_main(service: str, settings_cls: type[S], module: str) -> int:
     """What every `python -m services.<name>` does: settings, logging, signals, shell, run.
 
@@ -271,4 +295,9 @@ def service_main(service: str, settings_cls: type[S], module: str) -> int:
         logging.getLogger(f"services.{service}").error("%s", e)
         return EXIT_NO_ROUTER
     with shell:
-        return int(run(settings, shell) or 0)
+        code = int(run(settings, shell) or 0)
+        loop_out = time.monotonic()
+    if stop.set_at is not None:  # where a slow stop spends its time: the loop, or the close
+        shell.log.info("stopped %.2fs after the signal (its loop ended after %.2fs)",
+                       time.monotonic() - stop.set_at, loop_out - stop.set_at)
+    return code

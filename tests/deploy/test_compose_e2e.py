@@ -158,7 +158,7 @@ def test_compose_team_scales_and_restores(prepared: dict[str, Any]) -> None:
     # or removing six of them can outlast compose's default 60 s HTTP timeout.
     env = clean_env(
         COMPOSE_HTTP_TIMEOUT="600", DQN_IMAGE=prepared["image"], ROUTER_PORT=str(port),
-        ROUTER_REST_PORT=str(free_port()),
+        ROUTER_REST_PORT=str(free_port()), VIEW_PORT=str(free_port()),
         MAPF_RUN=RUN, MAPF_PRESET="tiny", MAPF_METRICS_INTERVAL_S="1",
         MAPF_CHECKPOINT_EVERY_S="5", MAPF_TARGET_EVERY_S="5", MAPF_ROUND_DEADLINE_S="3",
     )

@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import signal
-import threading
 from collections.abc import Iterator
 
 import pytest
 
-from services.common import stop_on_signals
+from services.common import StopEvent, stop_on_signals
 
 
 @pytest.fixture
@@ -19,7 +18,7 @@ def restore_handlers() -> Iterator[None]:
     signal.signal(signal.SIGINT, old[1])
 
 
-class Probe(threading.Event):
+class Probe(StopEvent):
     """An event that records what a signal arriving inside its set() would run."""
 
     def __init__(self) -> None:
