@@ -11,12 +11,13 @@ from mapf.learn.ensemble import init_flat
 from mapf.learn.presets import get_preset
 from mapf.learn.runner import net_spec
 from mapf.wire.arrays import crc32
-from mapf.wire.codec import decode
+from mapf.wire.codec import decode, encode
 from mapf.wire.keys import AGENT_WORKER, TARGET_AVERAGER, Keys
 from mapf.wire.liveliness import declare_alive
-from mapf.wire.messages import TargetMsg, WeightsMsg, WireSpec
+from mapf.wire.messages import MetricsMsg, TargetMsg, WeightsMsg, WireSpec
 from mapf.wire.pubsub import BoundedSubscriber, Publishers, query, wait_matching
 from mapf.wire.seq import Stamper
+from tests.integration.fakes import Serving
 from tests.integration.services_helpers import Monitor, Services
 
 Open = Callable[[], zenoh.Session]
@@ -24,20 +25,26 @@ SPEC = WireSpec.of(net_spec(get_preset("tiny")))
 
 
 class FakeWorker:
-    """A worker's presence and weights, without any network behind them."""
+    """A worker's presence, team and slot count (on GET metrics) and weights, no network."""
 
-    def __init__(self, session: zenoh.Session, keys: Keys, name: str, slots: int) -> None:
-        self.key = keys.weights("0", name)
+    def __init__(
+        self, session: zenoh.Session, keys: Keys, name: str, slots: int, team: str = "0"
+    ) -> None:
+        self.key = keys.weights(team, name)
+        self.team, self.slots = team, slots
+        self.stamper = Stamper(name)
+        metrics = keys.metrics(AGENT_WORKER, name)
+        self.info = Serving(session, metrics, lambda q: encode(MetricsMsg(
+            **self.stamper.stamp(metrics), service=AGENT_WORKER, id=name,
+            counters={"slots": slots}, team=team)))
         self.token = declare_alive(session, keys.alive(AGENT_WORKER, name))
         self.pubs = Publishers(session)
-        self.stamper = Stamper(name)
-        self.slots = slots
         self.rng = np.random.default_rng(slots)
 
     def send(self, rnd: int, spec: WireSpec = SPEC) -> np.ndarray:
         theta = self.rng.normal(size=spec.n_params).astype(np.float32)
         msg = WeightsMsg(
-            **self.stamper.stamp(self.key), team="0", round=rnd, slot_count=self.slots,
+            **self.stamper.stamp(self.key), team=self.team, round=rnd, slot_count=self.slots,
             theta_sum=theta, spec=spec, checksum=crc32(theta),
         )
         assert wait_matching(self.pubs.get(self.key, block=True), 5)
@@ -64,7 +71,10 @@ def test_rounds_membership_deadline_and_late_joiners(
 
     sub = BoundedSubscriber(s, keys.target("0"), maxsize=16)
     w1, w2 = FakeWorker(open_client(), keys, "w1", 3), FakeWorker(open_client(), keys, "w2", 5)
+    # Another team's worker: alive, never sends here, and must not hold this team's rounds.
+    other = FakeWorker(open_client(), keys, "x1", 4, team="1")
     monitor.wait_alive(AGENT_WORKER, "w2")
+    monitor.wait_alive(AGENT_WORKER, "x1")
     monitor.wait_counter(TARGET_AVERAGER, "avg", "live_workers", 2)
     a, b = w1.send(1), w2.send(1)
     t1 = next_target(sub)
@@ -90,4 +100,6 @@ def test_rounds_membership_deadline_and_late_joiners(
     monitor.wait_counter(TARGET_AVERAGER, "avg", "stale_weights", 1)
     monitor.wait_counter(TARGET_AVERAGER, "avg", "rejected.wrong_spec", 1)
     assert monitor.counter(TARGET_AVERAGER, "avg", "rounds_by_deadline") == 1
+    assert monitor.counter(TARGET_AVERAGER, "avg", "live_workers") == 1  # x1 never counted
+    other.token.undeclare()
     sub.close()

@@ -40,6 +40,9 @@ def test_two_teams_train_through_the_services(tmp_path: Path) -> None:
         assert not any("wrong_team" in k and v for k, v in counters[name].items()), name
     averagers = [counters[f"target_averager/target_averager{s}"] for s in ("", "-team1")]
     assert all(a["version"] >= 1 for a in averagers), averagers
+    # Each averager waits for its own team's workers only: rounds close on their weights,
+    # not by the deadline (another team's worker never sends to it).
+    assert all(a["rounds_by_deadline"] <= a["rounds_closed"] // 4 for a in averagers), averagers
 
     target = torch.load(out / "target.pt")
     flats = target["team_flats"]
