@@ -28,6 +28,8 @@ from services.agent_worker.settings import AgentSettings
 from services.agent_worker.training import Trainer
 from services.common import SLOTS, Shell
 
+SILENT_AVERAGER_ROUNDS = 5  # weights sent this often with no θ⁻ back: say so, once
+
 
 class AgentWorker:
     """Obs in → actions back at once, transitions to the replay → then train; θ⁻ rounds."""
@@ -225,6 +227,11 @@ class AgentWorker:
             checksum=crc32(theta),
         ))
         self.shell.counters.inc("weights_sent")
+        sent = self.shell.counters.get("weights_sent")
+        if sent == SILENT_AVERAGER_ROUNDS and self.shell.counters.get("targets_applied") == 0:
+            self.shell.log.warning(
+                "%d rounds of weights sent and no θ⁻ back: is team %s's target_averager "
+                "running, on this router?", sent, self.s.team)
 
 
 def run(settings: AgentSettings, shell: Shell) -> int:

@@ -41,6 +41,7 @@ class TargetAverager:
         self.team = s.team
         self.key = shell.keys.target(s.team)
         self.rounds: dict[int, Round] = {}
+        self.last_missing: set[str] = set()  # live workers the last round closed without
         # This team's live workers: another team's never send here, and waiting for them
         # would close every round by its deadline.
         self.workers = WorkerDirectory(shell.session, shell.keys, shell.rejections,
@@ -117,8 +118,14 @@ class TargetAverager:
             rnd = self.rounds.pop(n)
             if rnd is not newest:
                 self.shell.counters.inc("rounds_superseded")
-        if (newest.expected & live) - set(newest.sums):
+        missing = (newest.expected & live) - set(newest.sums)
+        if missing:
             self.shell.counters.inc("rounds_by_deadline")
+        if missing != self.last_missing:  # once per change: a frozen worker would log every round
+            if missing:
+                self.shell.log.warning("θ⁻ v%d closed by its deadline: no weights from %s",
+                                       newest.number, ", ".join(sorted(missing)))
+            self.last_missing = missing
         self.broadcast(newest)
 
     def broadcast(self, rnd: Round) -> None:

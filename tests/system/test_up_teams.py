@@ -39,7 +39,9 @@ def test_two_teams_train_through_the_services(tmp_path: Path) -> None:
     for name in ("replay/replay", "replay/replay-team1"):
         assert not any("wrong_team" in k and v for k, v in counters[name].items()), name
     averagers = [counters[f"target_averager/target_averager{s}"] for s in ("", "-team1")]
-    assert all(a["version"] >= 1 for a in averagers), averagers
+    logs = "".join((out / "logs" / f"{n}.log").read_text()[-1500:] for n in (
+        "target_averager-team1", "agent_worker-team1-0"))
+    assert all(a["version"] >= 1 for a in averagers), (averagers, logs)
     # Each averager waits for its own team's workers only: rounds close on their weights,
     # not by the deadline (another team's worker never sends to it).
     assert all(a["rounds_by_deadline"] <= a["rounds_closed"] // 4 for a in averagers), averagers
