@@ -11,9 +11,8 @@ import torch
 import torch.nn.functional as F
 
 from mapf.learn.ensemble import Device, SlotEnsemble, q_forward, stacked_forward
-from mapf.learn.inputs import input_dim, to_input
+from mapf.learn.inputs import to_input
 from mapf.learn.replay import TransitionBatch
-from mapf.learn.stacked_grad import backward_into, forward_keep, huber_grad
 
 
 def double_dqn_target(
@@ -32,18 +31,13 @@ def double_dqn_target(
 
 @dataclass
 class SlotBatch:
-    """One sampled batch per slot: inputs (S, B, D), actions/rewards/dones (S, B).
-
-    `joint`, when present, is (S, 2B, D) with obs = joint[:, :B] and next_obs = joint[:, B:]
-    as views: the update runs the online nets over both in one forward pass.
-    """
+    """One sampled batch per slot: inputs (S, B, D), actions/rewards/dones (S, B)."""
 
     obs: torch.Tensor  # float32 (S, B, D)
     actions: torch.Tensor  # int64 (S, B)
     rewards: torch.Tensor  # float32 (S, B)
     next_obs: torch.Tensor  # float32 (S, B, D)
     dones: torch.Tensor  # bool or float (S, B)
-    joint: torch.Tensor | None = None
 
     @staticmethod
     def from_transitions(batch: TransitionBatch, n_slots: int, device: Device = "cpu") -> SlotBatch:
@@ -53,23 +47,18 @@ class SlotBatch:
             raise ValueError(f"{n} transitions do not split evenly into {n_slots} slots")
         b = n // n_slots
 
-        def t(a: np.ndarray) -> torch.Tensor:
-            return torch.from_numpy(np.ascontiguousarray(a)).reshape(n_slots, b).to(device)
+        def t(a: np.ndarray, *shape: int) -> torch.Tensor:
+            return torch.from_numpy(np.ascontiguousarray(a)).reshape(n_slots, b, *shape).to(device)
 
-        d = input_dim(batch.spatial, batch.features)
-        joint = np.empty((n_slots, 2, b, d), dtype=np.float32)  # written once, no concatenate
-        to_input(batch.spatial, batch.features, out=joint[:, 0])
-        to_input(batch.next_spatial, batch.next_features, out=joint[:, 1])
-        x = torch.from_numpy(joint).view(n_slots, 2 * b, d).to(device)
+        x = to_input(batch.spatial, batch.features)
+        nx = to_input(batch.next_spatial, batch.next_features)
         return SlotBatch(
-            obs=x[:, :b], actions=t(batch.actions.astype(np.int64)),
-            rewards=t(batch.rewards.astype(np.float32)), next_obs=x[:, b:],
-            dones=t(batch.dones.astype(np.bool_)), joint=x,
+            obs=t(x, x.shape[1]),
+            actions=t(batch.actions.astype(np.int64)),
+            rewards=t(batch.rewards.astype(np.float32)),
+            next_obs=t(nx, nx.shape[1]),
+            dones=t(batch.dones.astype(np.bool_)),
         )
-
-    def online_inputs(self) -> torch.Tensor:
-        """(S, 2B, D): s then s′ for each slot (`joint`, or the two stacked)."""
-        return self.joint if self.joint is not None else torch.cat([self.obs, self.next_obs], 1)
 
 
 class SlotLearner:
@@ -141,7 +130,6 @@ class SlotLearner:
             raise ValueError(f"target must be {want}, got {tuple(flat.shape)}")
         self.target_flat = flat.detach().to(self.ensemble.device, self.target_flat.dtype).clone()
 
-    @torch.no_grad()  # the gradients are written by hand (stacked_grad): no graph to record
     def update(self, batch: SlotBatch) -> dict[str, float]:
         """One gradient step for every slot, each on its own batch row batch.*[slot].
 
@@ -150,44 +138,56 @@ class SlotLearner:
         """
         ens = self.ensemble
         s, dev = ens.n_slots, ens.device
-        joint = batch.online_inputs().to(dev)
-        b = batch.obs.shape[1]
+        obs, next_obs = batch.obs.to(dev), batch.next_obs.to(dev)
         actions, rewards = batch.actions.to(dev), batch.rewards.to(dev)
         dones = batch.dones.to(dev)
-        if joint.ndim != 3 or joint.shape[0] != s or batch.next_obs.shape != batch.obs.shape:
-            raise ValueError(f"obs/next_obs must be ({s}, B, D), got {tuple(batch.obs.shape)}")
+        if obs.ndim != 3 or obs.shape[0] != s or next_obs.shape != obs.shape:
+            raise ValueError(f"obs/next_obs must be ({s}, B, D), got {tuple(obs.shape)}")
+        b = obs.shape[1]
         for name, a in (("actions", actions), ("rewards", rewards), ("dones", dones)):
             if a.shape != (s, b):
                 raise ValueError(f"{name} must be ({s}, {b}), got {tuple(a.shape)}")
 
         weights, biases = ens.weights(), ens.biases()
-        grad_w, grad_b = self._grads()
+        params = [*weights, *biases]  # stacked, slot axis first
+        n_w = len(weights)
+        whole = s <= self.chunk_slots  # one chunk: its grads are the full grads, no copy
+        if not whole:
+            for p in params:
+                # Every chunk writes its own slots' rows, so the grads need no zero fill.
+                p.grad = torch.empty_like(p)
         # Stats stay tensors until the end: float() per chunk would sync a GPU 3× per chunk.
         loss_sum = torch.zeros((), device=dev)
         q_sum = torch.zeros((), device=dev)
         td_sum = torch.zeros((), device=dev)
-        # Chunks bound activation memory (700 slots at once needed 12.6 GB); each writes the
-        # gradient rows of its own slots.
+        # Chunks bound activation memory (700 slots at once needed 12.6 GB). Each chunk takes
+        # grads w.r.t. its parameter *slices* with autograd.grad and writes them into its rows:
+        # backward() into the full tensors would zero-fill and add a full-size gradient per
+        # chunk, O(S²/chunk) memory traffic.
         for c0 in range(0, s, self.chunk_slots):
             c1 = min(s, c0 + self.chunk_slots)
-            acts = forward_keep([w[c0:c1] for w in weights], [x[c0:c1] for x in biases],
-                                joint[c0:c1])
-            q_all = acts[-1]  # (c, 2B, A): Q(s, ·) then Q(s′, ·) under the online nets
-            q_next_target = self._next_target_q(joint[c0:c1, b:], c0, c1)
-            y = double_dqn_target(
-                rewards[c0:c1], dones[c0:c1], q_all[:, b:], q_next_target, self.gamma
-            )
-            a = actions[c0:c1].unsqueeze(2)
-            q_sa = q_all[:, :b].gather(2, a).squeeze(2)
-            diff = q_sa - y
-            # d/dq of the per-slot mean Huber loss, summed over slots (their grads stay apart).
-            grad_q = torch.zeros_like(q_all[:, :b])
-            grad_q.scatter_(2, a, huber_grad(diff, self.huber_delta).div_(b).unsqueeze(2))
-            backward_into([w[c0:c1] for w in weights], acts, grad_q,
-                          [g[c0:c1] for g in grad_w], [g[c0:c1] for g in grad_b])
-            loss_sum += F.huber_loss(q_sa, y, reduction="sum", delta=self.huber_delta) / b
-            q_sum += q_sa.sum()
-            td_sum += diff.abs().sum()
+            with torch.no_grad():
+                q_next_online = ens.forward_slots(next_obs[c0:c1], c0, c1)
+                q_next_target = self._next_target_q(next_obs[c0:c1], c0, c1)
+                y = double_dqn_target(
+                    rewards[c0:c1], dones[c0:c1], q_next_online, q_next_target, self.gamma
+                )
+            views = params if whole else [p[c0:c1] for p in params]
+            q = stacked_forward(views[:n_w], views[n_w:], obs[c0:c1])
+            q_sa = q.gather(2, actions[c0:c1].unsqueeze(2)).squeeze(2)
+            per_slot = F.huber_loss(q_sa, y, reduction="none", delta=self.huber_delta).mean(1)
+            loss = per_slot.sum()  # slots' losses are independent: the sum keeps their grads apart
+            grads = torch.autograd.grad(loss, views)
+            with torch.no_grad():
+                for p, g in zip(params, grads, strict=True):
+                    if whole:
+                        p.grad = g
+                    else:
+                        assert p.grad is not None
+                        p.grad[c0:c1].copy_(g)
+            loss_sum += loss.detach()
+            q_sum += q_sa.detach().sum()
+            td_sum += (y - q_sa.detach()).abs().sum()
 
         grad_norm = self._clip_per_slot()
         self.optimizer.step()
@@ -198,16 +198,6 @@ class SlotLearner:
             "td_abs_mean": float(td_sum) / (s * b),
             "grad_norm": grad_norm,
         }
-
-    def _grads(self) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
-        """Every weight's and bias's .grad, allocated once: each update overwrites all of it."""
-
-        def grad(p: torch.Tensor) -> torch.Tensor:
-            if p.grad is None or p.grad.shape != p.shape:
-                p.grad = torch.empty_like(p)
-            return p.grad
-
-        return [grad(w) for w in self.ensemble.weights()], [grad(x) for x in self.ensemble.biases()]
 
     @torch.no_grad()
     def _clip_per_slot(self) -> float:

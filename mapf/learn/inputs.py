@@ -17,32 +17,17 @@ def packed_nbytes(shape: Sequence[int]) -> int:
     return (spatial_bits(shape) + 7) // 8
 
 
-def input_dim(spatial: np.ndarray, features: np.ndarray) -> int:
-    """Width D of the network input `to_input` makes from these arrays."""
-    return spatial_bits(spatial.shape[1:]) + features.shape[1]
-
-
-def to_input(
-    spatial: np.ndarray, features: np.ndarray, out: np.ndarray | None = None
-) -> np.ndarray:
-    """float32 (n, D): each row's spatial bits flattened (C order), then its features.
-
-    `out`, if given, receives the rows: float32 (*lead, D) with prod(lead) = n (rows in C
-    order over `lead`), so a strided view of a larger array can be filled without a copy.
-    """
+def to_input(spatial: np.ndarray, features: np.ndarray) -> np.ndarray:
+    """float32 (n, D): each row's spatial bits flattened (C order), then its features."""
     n = spatial.shape[0]
     if features.ndim != 2 or features.shape[0] != n:
         raise ValueError(f"features must be (n={n}, F), got {features.shape}")
-    bits = spatial_bits(spatial.shape[1:])
-    d = bits + features.shape[1]
-    if out is None:
-        out = np.empty((n, d), dtype=np.float32)
-    if out.dtype != np.float32 or out.shape[-1] != d or int(np.prod(out.shape[:-1])) != n:
-        raise ValueError(f"out must be float32 (..., {d}) holding {n} rows, got {out.shape}")
-    lead = out.shape[:-1]
-    # Two slice copies into `out`: no concatenate temporaries.
-    out[..., :bits] = spatial.reshape(*lead, bits)
-    out[..., bits:] = features.reshape(*lead, features.shape[1])
+    flat = spatial.reshape(n, -1)
+    bits = flat.shape[1]
+    # One allocation, two slice copies: no concatenate temporaries.
+    out = np.empty((n, bits + features.shape[1]), dtype=np.float32)
+    out[:, :bits] = flat
+    out[:, bits:] = features
     return out
 
 

@@ -57,9 +57,8 @@ def test_only_slot_with_td_error_moves() -> None:
     before = params(ens)
     learner = SlotLearner(ens, lr=1e-2, gamma=0.9, chunk_slots=s)  # fresh Adam: m = v = 0
     batch = random_batch(s)
-    with torch.no_grad():  # Q(s, a) as the update computes it: over s and s′ in one pass
-        q = ens(batch.online_inputs())[:, : batch.obs.shape[1]]
-        q_sa = q.gather(2, batch.actions.unsqueeze(2)).squeeze(2)
+    with torch.no_grad():
+        q_sa = ens(batch.obs).gather(2, batch.actions.unsqueeze(2)).squeeze(2)
     # Slots 1..: terminal transitions with r = Q(s,a): the target is Q(s,a) exactly, TD = 0.
     batch.dones[1:] = True
     batch.rewards[1:] = q_sa[1:]
