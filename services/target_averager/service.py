@@ -14,12 +14,11 @@ from mapf.learn.runner import net_spec
 from mapf.service_state import FORMAT, load_torch, save_torch_atomic, spec_dict, target_state_path
 from mapf.wire.arrays import crc32
 from mapf.wire.codec import encode
+from mapf.wire.keys import AGENT_WORKER
+from mapf.wire.liveliness import LivelinessWatcher
 from mapf.wire.messages import TargetMsg, WeightsMsg, WireSpec
 from services.common import Shell
 from services.target_averager.settings import AveragerSettings
-from services.worker_directory import WorkerDirectory
-
-WORKER_QUERY_TIMEOUT_S = 1.0  # asking a new worker its team and slot count (once per worker)
 
 
 @dataclass
@@ -42,11 +41,8 @@ class TargetAverager:
         self.key = shell.keys.target(s.team)
         self.rounds: dict[int, Round] = {}
         self.last_missing: set[str] = set()  # live workers the last round closed without
-        # This team's live workers: another team's never send here, and waiting for them
-        # would close every round by its deadline.
-        self.workers = WorkerDirectory(shell.session, shell.keys, shell.rejections,
-                                       WORKER_QUERY_TIMEOUT_S)
-        shell.on_close(self.workers)
+        self.members = LivelinessWatcher(shell.session, shell.keys.service_alive(AGENT_WORKER))
+        shell.on_close(self.members)
         # Version 0 is the common initial network every worker starts from (DESIGN §4).
         self.target = self._target_msg(0, init_flat(spec, cfg.seed).numpy(), [], 1)
         self.target_payload = encode(self.target)
@@ -65,7 +61,7 @@ class TargetAverager:
         })
 
     def live(self) -> set[str]:
-        return set(self.workers.ready_by_team([self.team])[self.team])
+        return {k.rsplit("/", 1)[-1] for k in self.members.members()}
 
     def run(self) -> int:
         self.shell.ready()

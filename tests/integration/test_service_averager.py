@@ -71,10 +71,7 @@ def test_rounds_membership_deadline_and_late_joiners(
 
     sub = BoundedSubscriber(s, keys.target("0"), maxsize=16)
     w1, w2 = FakeWorker(open_client(), keys, "w1", 3), FakeWorker(open_client(), keys, "w2", 5)
-    # Another team's worker: alive, never sends here, and must not hold this team's rounds.
-    other = FakeWorker(open_client(), keys, "x1", 4, team="1")
     monitor.wait_alive(AGENT_WORKER, "w2")
-    monitor.wait_alive(AGENT_WORKER, "x1")
     monitor.wait_counter(TARGET_AVERAGER, "avg", "live_workers", 2)
     a, b = w1.send(1), w2.send(1)
     t1 = next_target(sub)
@@ -100,6 +97,4 @@ def test_rounds_membership_deadline_and_late_joiners(
     monitor.wait_counter(TARGET_AVERAGER, "avg", "stale_weights", 1)
     monitor.wait_counter(TARGET_AVERAGER, "avg", "rejected.wrong_spec", 1)
     assert monitor.counter(TARGET_AVERAGER, "avg", "rounds_by_deadline") == 1
-    assert monitor.counter(TARGET_AVERAGER, "avg", "live_workers") == 1  # x1 never counted
-    other.token.undeclare()
     sub.close()

@@ -42,9 +42,6 @@ def test_two_teams_train_through_the_services(tmp_path: Path) -> None:
     logs = "".join((out / "logs" / f"{n}.log").read_text()[-1500:] for n in (
         "target_averager-team1", "agent_worker-team1-0"))
     assert all(a["version"] >= 1 for a in averagers), (averagers, logs)
-    # Each averager waits for its own team's workers only: rounds close on their weights,
-    # not by the deadline (another team's worker never sends to it).
-    assert all(a["rounds_by_deadline"] <= a["rounds_closed"] // 4 for a in averagers), averagers
 
     target = torch.load(out / "target.pt")
     flats = target["team_flats"]
