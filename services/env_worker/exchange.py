@@ -13,7 +13,7 @@ from mapf.wire.messages import ActMsg, ObsMsg
 from mapf.wire.pubsub import BoundedSubscriber
 from mapf.world.grid import STAY, Observation
 from services.common import Shell
-from services.worker_directory import WorkerDirectory
+from services.env_worker.workers import WorkerDirectory
 
 
 @dataclass

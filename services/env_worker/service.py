@@ -19,8 +19,7 @@ from services.counters import Latencies
 from services.env_worker.exchange import Exchange, StepObs
 from services.env_worker.frames import FrameSender
 from services.env_worker.settings import EnvSettings
-from services.env_worker.workers import assign_team_bodies
-from services.worker_directory import WorkerDirectory
+from services.env_worker.workers import WorkerDirectory, assign_team_bodies
 
 
 class EnvWorker:

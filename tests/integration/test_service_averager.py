@@ -11,13 +11,12 @@ from mapf.learn.ensemble import init_flat
 from mapf.learn.presets import get_preset
 from mapf.learn.runner import net_spec
 from mapf.wire.arrays import crc32
-from mapf.wire.codec import decode, encode
+from mapf.wire.codec import decode
 from mapf.wire.keys import AGENT_WORKER, TARGET_AVERAGER, Keys
 from mapf.wire.liveliness import declare_alive
-from mapf.wire.messages import MetricsMsg, TargetMsg, WeightsMsg, WireSpec
+from mapf.wire.messages import TargetMsg, WeightsMsg, WireSpec
 from mapf.wire.pubsub import BoundedSubscriber, Publishers, query, wait_matching
 from mapf.wire.seq import Stamper
-from tests.integration.fakes import Serving
 from tests.integration.services_helpers import Monitor, Services
 
 Open = Callable[[], zenoh.Session]
@@ -25,26 +24,20 @@ SPEC = WireSpec.of(net_spec(get_preset("tiny")))
 
 
 class FakeWorker:
-    """A worker's presence, team and slot count (on GET metrics) and weights, no network."""
+    """A worker's presence and weights, without any network behind them."""
 
-    def __init__(
-        self, session: zenoh.Session, keys: Keys, name: str, slots: int, team: str = "0"
-    ) -> None:
-        self.key = keys.weights(team, name)
-        self.team, self.slots = team, slots
-        self.stamper = Stamper(name)
-        metrics = keys.metrics(AGENT_WORKER, name)
-        self.info = Serving(session, metrics, lambda q: encode(MetricsMsg(
-            **self.stamper.stamp(metrics), service=AGENT_WORKER, id=name,
-            counters={"slots": slots}, team=team)))
+    def __init__(self, session: zenoh.Session, keys: Keys, name: str, slots: int) -> None:
+        self.key = keys.weights("0", name)
         self.token = declare_alive(session, keys.alive(AGENT_WORKER, name))
         self.pubs = Publishers(session)
+        self.stamper = Stamper(name)
+        self.slots = slots
         self.rng = np.random.default_rng(slots)
 
     def send(self, rnd: int, spec: WireSpec = SPEC) -> np.ndarray:
         theta = self.rng.normal(size=spec.n_params).astype(np.float32)
         msg = WeightsMsg(
-            **self.stamper.stamp(self.key), team=self.team, round=rnd, slot_count=self.slots,
+            **self.stamper.stamp(self.key), team="0", round=rnd, slot_count=self.slots,
             theta_sum=theta, spec=spec, checksum=crc32(theta),
         )
         assert wait_matching(self.pubs.get(self.key, block=True), 5)
