@@ -181,7 +181,7 @@ PRESETS: dict[str, TrainConfig] = {
     # beat k=4 held out; the shallow-commit penalty and scale randomisation (side 16–48,
     # 2–6 % goals, up to 20 % more bodies, 3 steps per side) lifted zero-shot x at 150×150
     # from 0.645 to 0.891 in the screening runs. The learning rate decays linearly to a tenth
-    # over 110 k updates (about a 15-minute run): with a constant rate the zero-shot score of
+    # over 110 k env steps (about a 15-minute run at one update a step): with a constant rate the zero-shot score of
     # θ⁻ swung by ±0.1 from one round to the next; decayed, two 30-minute runs side by side
     # (contended: 142 k env steps each) scored 0.84 and 0.91 on `x` at 150×150, where two
     # constant-rate runs with the cores to themselves (263 k and 240 k) scored 0.81 and 0.80.
@@ -191,6 +191,11 @@ PRESETS: dict[str, TrainConfig] = {
     # moves step closer, along free cells, to a due goal), two 15-minute screens (seeds 0, 1)
     # scored x 1.000 / 1.000, o .974 / .972, house .937 / .965, dolphin .954 / .971, mandala
     # .939 / .876 (docs/learning.md "The route view").
+    # An update every 4 env steps on 128 rows per slot, not every step on 32 (issue 22): the
+    # same samples per env step in 4× fewer, larger products, which run near the GEMM peak
+    # (a 32-row update reached 0.37 of it); the rate decays over the same env steps. A
+    # 5-minute screen made 2.1× the env steps and scored higher on every shape
+    # (docs/learning.md "Fewer, larger updates").
     "small": TrainConfig(
         name="small", k=5, size_min=16, size_max=48, goals_min=4, goals_max=200, max_steps=100,
         density_min=0.02, density_max=0.06, extra_agents_max=0.2, steps_per_side=3.0,
@@ -198,7 +203,7 @@ PRESETS: dict[str, TrainConfig] = {
         inner_goals=True, fill_order_penalty=5.0, staged_goals=True, far_pending=True,
         route_view=True,
         eval_size=24, slots=8, hidden=(128, 128), lr=5e-4, lr_end=5e-5,
-        lr_decay_updates=110_000, gamma=0.95, batch_size=32,
+        lr_decay_updates=27_500, gamma=0.95, batch_size=128, updates_per_step=0.25,
         replay_capacity=200_000, min_replay=2_000, target_every=500, eps_start=0.5,
         eps_end=0.01, eps_decay_episodes=250, episodes=20_000, checkpoint_every=100,
         eval_episodes=100, target_average_from=0.5,
