@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
-# Wall time of the same seeded `train --local` run in another commit and in this tree,
-# alternating (who goes first swaps every pair), then whether every episode's metrics agree.
+# The same seeded `train --local` run in another commit and in this tree, alternating (who goes
+# first swaps every pair): env-steps/s of each (env steps ÷ wall time, start-up included), the
+# new ÷ old ratio per pair and its median, then whether every episode's metrics agree (they do
+# when only speed changed; a preset change changes them).
 #   bash scripts/ab_train.sh COMMIT [EPISODES=60] [PAIRS=2] [PRESET=small]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -24,16 +26,28 @@ for ((i = 1; i <= pairs; i++)); do
   if ((i % 2)); then order="old new"; else order="new old"; fi
   for side in $order; do
     tree=$([ "$side" = old ] && echo "$old" || echo "$PWD")
-    echo "pair $i $side $(run "$tree" "$out/$side-$i") s"
+    wall=$(run "$tree" "$out/$side-$i")
+    echo "$side-$i $wall" >> "$out/wall.txt"
+    echo "pair $i $side $wall s"
   done
 done
-"$py" - "$out" "$pairs" <<'EOF'
-import json, sys
+"$py" - "$out" "$pairs" <<'PY'
+import json, statistics, sys
 out, pairs = sys.argv[1], int(sys.argv[2])
 timing = ("time", "per_s", "wall", "minutes")
-def rows(path):
-    return [{k: v for k, v in json.loads(line).items() if not any(t in k for t in timing)}
-            for line in open(f"{path}/metrics.jsonl")]
-same = all(rows(f"{out}/old-{i}") == rows(f"{out}/new-{i}") for i in range(1, pairs + 1))
+wall = {run: float(s) for run, s in (line.split() for line in open(f"{out}/wall.txt"))}
+def rows(run):
+    return [json.loads(line) for line in open(f"{out}/{run}/metrics.jsonl")]
+def rate(run):
+    return rows(run)[-1]["env_steps"] / wall[run]
+ratios = []
+for i in range(1, pairs + 1):
+    old, new = rate(f"old-{i}"), rate(f"new-{i}")
+    ratios.append(new / old)
+    print(f"pair {i}: old {old:.1f}, new {new:.1f} env-steps/s; new / old {new / old:.3f}")
+print(f"new / old env-steps/s, median of {pairs} pairs: {statistics.median(ratios):.3f}")
+def metrics(run):
+    return [{k: v for k, v in r.items() if not any(t in k for t in timing)} for r in rows(run)]
+same = all(metrics(f"old-{i}") == metrics(f"new-{i}") for i in range(1, pairs + 1))
 print("every episode's metrics identical:", same)
-EOF
+PY

@@ -69,6 +69,26 @@ def gemm_runner(gemms: list[Gemm]) -> Callable[[], None]:
     return run
 
 
+def per_slot_runner(gemms: list[Gemm]) -> Callable[[], None]:
+    """The `gemms` as the update must run them: one `bmm` per stacked product (a weight
+    gradient with its rows' operand transposed, as autograd hands it over), an `mm` for θ⁻.
+    Against `gemm_runner` this is the cost of per-slot weights alone, with no other work."""
+    ops: list[tuple[torch.Tensor, torch.Tensor]] = []
+    for b, m, k, n, inner in gemms:
+        if b == 1:
+            ops.append((torch.rand(m, k), torch.rand(k, n)))
+        elif inner:  # (b, m, k) as the transpose of the (b, k, m) activations
+            ops.append((torch.rand(b, k, m).transpose(1, 2), torch.rand(b, k, n)))
+        else:
+            ops.append((torch.rand(b, m, k), torch.rand(b, k, n)))
+
+    def run() -> None:
+        for x, y in ops:
+            torch.matmul(x, y)
+
+    return run
+
+
 def square_mm_gflops(side: int = 1024) -> float:
     """GFLOP/s of one large square torch.mm: the machine's GEMM peak, for reference."""
     x, y = torch.rand(side, side), torch.rand(side, side)
@@ -96,8 +116,8 @@ def random_replay(cfg: TrainConfig, n: int, rng: np.random.Generator) -> ReplayT
 def run(cfg: TrainConfig, updates: int, repeats: int, threads: int) -> dict[str, Any]:
     """`repeats` rounds of `updates` updates as the runner makes them (sample from the replay,
     build the slot batch, one update), each followed by a round of the same GEMMs alone, same
-    threads; `ratio` = the median over rounds of GEMM time ÷ update time (the share of the
-    GEMM peak the update reaches)."""
+    threads, folded and per slot; `ratio` = the median over rounds of folded GEMM time ÷
+    update time (the share of the GEMM peak the update reaches)."""
     torch.set_num_threads(threads)
     torch.manual_seed(cfg.seed)
     spec = net_spec(cfg)
@@ -120,20 +140,27 @@ def run(cfg: TrainConfig, updates: int, repeats: int, threads: int) -> dict[str,
     def update_only() -> None:
         team.learner.update(slot_batches[next(it) % 8])
 
-    run_gemms = gemm_runner(update_gemms(spec, team.n_slots, cfg.batch_size))
+    gemms = update_gemms(spec, team.n_slots, cfg.batch_size)
+    run_gemms, run_per_slot = gemm_runner(gemms), per_slot_runner(gemms)
     full()  # warm-up
     run_gemms()
+    run_per_slot()
     # Rounds alternate (updates, then the same GEMMs alone): the host's speed drifts by 2× over
     # minutes, so each round's ratio compares two measurements taken seconds apart.
-    full_times, gemm_times = [], []
+    full_times, gemm_times, slot_times = [], [], []
     for _ in range(repeats):
         full_times.append(median_seconds(full, 1, updates))
         gemm_times.append(median_seconds(run_gemms, 1, updates))
+        slot_times.append(median_seconds(run_per_slot, 1, updates))
     ratios = [g / f for g, f in zip(gemm_times, full_times, strict=True)]
+    # ratio = per_slot_share × gemm_share: what per-slot weights cost the products, and
+    # what everything else (Adam, sampling, elementwise work) costs the update.
+    per_slot = [g / p for g, p in zip(gemm_times, slot_times, strict=True)]
+    gemm_share = [p / f for p, f in zip(slot_times, full_times, strict=True)]
     full_s, peak_s = statistics.median(full_times), statistics.median(gemm_times)
     parts = {name: median_seconds(fn, repeats, updates) for name, fn in
              (("sample", sample_only), ("to_tensors", to_tensors), ("update", update_only))}
-    flops = gemm_flops(update_gemms(spec, team.n_slots, cfg.batch_size))
+    flops = gemm_flops(gemms)
     achieved, peak = flops / full_s / 1e9, flops / peak_s / 1e9
     return {
         "preset": cfg.name, "slots": team.n_slots, "batch": cfg.batch_size,
@@ -143,6 +170,9 @@ def run(cfg: TrainConfig, updates: int, repeats: int, threads: int) -> dict[str,
         "gflop_per_update": flops / 1e9, "achieved_gflops": achieved,
         "same_shapes_gemm_gflops": peak, "gemm_ms": 1e3 * peak_s,
         "square_mm_gflops": square_mm_gflops(),
+        "per_slot_gemm_ms": 1e3 * statistics.median(slot_times),
+        "per_slot_shares": per_slot, "gemm_shares": gemm_share,
+        "per_slot_share": statistics.median(per_slot), "gemm_share": statistics.median(gemm_share),
         "ratios": ratios,
         "ratio": statistics.median(ratios),
     }

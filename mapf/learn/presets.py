@@ -181,9 +181,9 @@ PRESETS: dict[str, TrainConfig] = {
     # beat k=4 held out; the shallow-commit penalty and scale randomisation (side 16–48,
     # 2–6 % goals, up to 20 % more bodies, 3 steps per side) lifted zero-shot x at 150×150
     # from 0.645 to 0.891 in the screening runs. The learning rate decays linearly to a tenth
-    # over 110 k env steps (about a 15-minute run at one update a step): with a constant rate the zero-shot score of
-    # θ⁻ swung by ±0.1 from one round to the next; decayed, two 30-minute runs side by side
-    # (contended: 142 k env steps each) scored 0.84 and 0.91 on `x` at 150×150, where two
+    # over 110 k env steps (first chosen as 110 k updates of one a step): with a constant
+    # rate the zero-shot score of θ⁻ swung by ±0.1 from one round to the next; decayed, two
+    # 30-minute runs side by side (contended: 142 k env steps each) scored 0.84 and 0.91 on `x` at 150×150, where two
     # constant-rate runs with the cores to themselves (263 k and 240 k) scored 0.81 and 0.80.
     # Staged goals (open goals show once due in the fill order) lifted a 15-minute screen's
     # mandala from 0.454 to 0.719, dolphin 0.712 -> 0.844, o 0.836 -> 0.906 (docs/learning.md).

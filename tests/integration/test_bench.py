@@ -85,6 +85,12 @@ def test_bench_learner_counts_the_update_flops() -> None:
     assert len(r["ratios"]) == 2 and r["ratio"] == pytest.approx(sum(r["ratios"]) / 2)
     assert 0 < r["ratio"] < 1.5  # the update cannot beat its own GEMMs by much
     assert r["samples_per_s"] == pytest.approx(s * b / (r["update_ms"] / 1e3))
+    # Each round's ratio splits into what per-slot weights cost the products and what the
+    # rest of the update costs: folded ÷ per-slot GEMMs × per-slot GEMMs ÷ update.
+    for ratio, per_slot, share in zip(r["ratios"], r["per_slot_shares"], r["gemm_shares"],
+                                      strict=True):
+        assert ratio == pytest.approx(per_slot * share)
+    assert r["per_slot_gemm_ms"] > 0 and 0 < r["gemm_share"] < 1.5
 
 
 def test_bench_scaling_writes_the_table_and_plot(tmp_path: Path) -> None:
