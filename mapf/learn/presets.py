@@ -183,8 +183,9 @@ PRESETS: dict[str, TrainConfig] = {
     # from 0.645 to 0.891 in the screening runs. The learning rate decays linearly to a tenth
     # over 110 k env steps (first chosen as 110 k updates of one a step): with a constant
     # rate the zero-shot score of θ⁻ swung by ±0.1 from one round to the next; decayed, two
-    # 30-minute runs side by side (contended: 142 k env steps each) scored 0.84 and 0.91 on `x` at 150×150, where two
-    # constant-rate runs with the cores to themselves (263 k and 240 k) scored 0.81 and 0.80.
+    # 30-minute runs side by side (contended: 142 k env steps each) scored 0.84 and 0.91 on
+    # `x` at 150×150, where two constant-rate runs with the cores to themselves (263 k and
+    # 240 k) scored 0.81 and 0.80.
     # Staged goals (open goals show once due in the fill order) lifted a 15-minute screen's
     # mandala from 0.454 to 0.719, dolphin 0.712 -> 0.844, o 0.836 -> 0.906 (docs/learning.md).
     # With the pending view (the far view of goals not yet due) and the route view (which
