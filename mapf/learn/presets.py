@@ -193,10 +193,11 @@ PRESETS: dict[str, TrainConfig] = {
     # scored x 1.000 / 1.000, o .974 / .972, house .937 / .965, dolphin .954 / .971, mandala
     # .939 / .876 (docs/learning.md "The route view").
     # An update every 4 env steps on 128 rows per slot, not every step on 32 (issue 22): the
-    # same samples per env step in 4× fewer, larger products, which run near the GEMM peak
-    # (a 32-row update reached 0.37 of it); the rate decays over the same env steps. A
-    # 5-minute screen made 2.1× the env steps and scored higher on every shape
-    # (docs/learning.md "Fewer, larger updates").
+    # same samples per env step in 4× fewer, larger products (0.62 of the GEMM peak against
+    # 0.42); the rate decays over the same env steps. train --local makes 1.5× the env steps
+    # per second; two 30-minute seeds held out 0.996 / 0.994 (0.998 / 0.995 before), their
+    # zero-shot shapes level within the seeds' spread (docs/learning.md "Fewer, larger
+    # updates").
     "small": TrainConfig(
         name="small", k=5, size_min=16, size_max=48, goals_min=4, goals_max=200, max_steps=100,
         density_min=0.02, density_max=0.06, extra_agents_max=0.2, steps_per_side=3.0,
