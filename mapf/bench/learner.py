@@ -12,6 +12,7 @@ import torch
 
 from mapf.learn.dqn import SlotBatch
 from mapf.learn.ensemble import NetSpec
+from mapf.learn.narrow import NARROW
 from mapf.learn.presets import TrainConfig
 from mapf.learn.replay import ReplayTable, TransitionBatch
 from mapf.learn.runner import net_spec
@@ -55,12 +56,21 @@ def median_seconds(fn: Callable[[], Any], repeats: int, inner: int) -> float:
     return statistics.median(times)
 
 
+def _right_operand(k: int, n: int, batch: int = 0) -> torch.Tensor:
+    """A (k, n) right operand ((batch, k, n) if batch): narrow ones as the transpose of an
+    (n, k) matrix, the orientation in which such products run fastest (mapf.learn.narrow)."""
+    lead = (batch,) if batch else ()
+    if n < NARROW:
+        return torch.rand(*lead, n, k).transpose(-1, -2)
+    return torch.rand(*lead, k, n)
+
+
 def gemm_runner(gemms: list[Gemm]) -> Callable[[], None]:
     """The `gemms` back to back, each as one plain torch.mm with its batch folded in (into the
     rows of a forward pass, into the inner dimension of a weight gradient): the same FLOPs in
     the largest single products those shapes allow, the peak to compare with."""
     shapes = [(m, b * k, n) if inner else (b * m, k, n) for b, m, k, n, inner in gemms]
-    operands = [(torch.rand(m, k), torch.rand(k, n)) for m, k, n in shapes]
+    operands = [(torch.rand(m, k), _right_operand(k, n)) for m, k, n in shapes]
 
     def run() -> None:
         for x, y in operands:
@@ -76,11 +86,13 @@ def per_slot_runner(gemms: list[Gemm]) -> Callable[[], None]:
     ops: list[tuple[torch.Tensor, torch.Tensor]] = []
     for b, m, k, n, inner in gemms:
         if b == 1:
-            ops.append((torch.rand(m, k), torch.rand(k, n)))
+            ops.append((torch.rand(m, k), _right_operand(k, n)))
+        elif inner and n < NARROW:  # a narrow weight's gradient, as (gᵀ·h)ᵀ (mapf.learn.narrow)
+            ops.append((torch.rand(b, k, n).transpose(1, 2), torch.rand(b, k, m)))
         elif inner:  # (b, m, k) as the transpose of the (b, k, m) activations
             ops.append((torch.rand(b, k, m).transpose(1, 2), torch.rand(b, k, n)))
         else:
-            ops.append((torch.rand(b, m, k), torch.rand(b, k, n)))
+            ops.append((torch.rand(b, m, k), _right_operand(k, n, b)))
 
     def run() -> None:
         for x, y in ops:

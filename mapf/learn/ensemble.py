@@ -1,4 +1,4 @@
-"""Stacked per-slot Q-networks: S ReLU MLPs held as (S, in, out) tensors and run with baddbmm."""
+"""Stacked per-slot Q-networks: S ReLU MLPs held as (S, in, out) tensors, run as batched bmm."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ import torch
 from torch import nn
 
 from mapf.learn.convnet import ConvSpec, conv_head, init_conv
+from mapf.learn.narrow import linear, stacked_linear
 
 Device = str | torch.device
 
@@ -80,7 +81,7 @@ def q_forward(flat: torch.Tensor, spec: NetSpec, x: torch.Tensor) -> torch.Tenso
     for k, (off, i, o) in enumerate(layout):
         w = flat[off : off + i * o].view(i, o)  # views into flat: no parameter copies
         b = flat[off + i * o : off + i * o + o]
-        h = torch.addmm(b, h, w)
+        h = linear(h, w, b)
         if k < len(layout) - 1:
             h = torch.relu(h)
     return h
@@ -106,7 +107,7 @@ def stacked_forward(
     """(S, B, D) -> (S, B, A) through stacked layers w (S, in, out), b (S, 1, out), ReLU between."""
     h = x
     for k, (w, b) in enumerate(zip(weights, biases, strict=True)):
-        h = torch.baddbmm(b, h, w)
+        h = stacked_linear(h, w, b)
         if k < len(weights) - 1:
             h = torch.relu(h)
     return h
