@@ -10,7 +10,7 @@ from mapf.learn.narrow import NARROW, is_narrow, linear, stacked_linear
 
 def _plain_grads(
     h: torch.Tensor, w: torch.Tensor, b: torch.Tensor, g: torch.Tensor
-) -> tuple[torch.Tensor, ...]:
+) -> tuple[torch.Tensor | None, ...]:
     hp, wp, bp = (t.detach().clone().requires_grad_() for t in (h, w, b))
     out = torch.baddbmm(bp, hp, wp)
     out.backward(g)
@@ -30,7 +30,8 @@ def test_stacked_linear_matches_baddbmm(n_out: int) -> None:
     got.backward(g)
     torch.testing.assert_close(got.detach(), want)
     for mine, theirs in ((hp.grad, want_h), (wp.grad, want_w), (bp.grad, want_b)):
-        assert mine is not None and mine.shape == theirs.shape and mine.is_contiguous()
+        assert mine is not None and theirs is not None
+        assert mine.shape == theirs.shape and mine.is_contiguous()
         torch.testing.assert_close(mine, theirs)
     with torch.no_grad():
         torch.testing.assert_close(stacked_linear(h, w, b), want)
