@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
+from mapf.bench.learner import _right_operand, per_slot_runner
 from mapf.learn.narrow import NARROW, is_narrow, linear, stacked_linear
 
 
@@ -56,3 +57,10 @@ def test_linear_matches_addmm_with_grads() -> None:
     torch.testing.assert_close(flat.grad[60:], torch.full((5,), 9.0))
     torch.testing.assert_close(flat.grad[:60].view(12, 5), h.detach().sum(0, keepdim=True).t()
                                .expand(12, 5))
+
+
+def test_bench_peak_runs_narrow_products_transposed() -> None:
+    assert _right_operand(128, 5).shape == (128, 5) and _right_operand(128, 5).stride() == (1, 128)
+    assert _right_operand(128, NARROW).is_contiguous()
+    assert _right_operand(64, 5, batch=3).stride() == (320, 1, 64)
+    per_slot_runner([(3, 64, 32, 5, True), (3, 32, 64, 5, False), (1, 96, 64, 5, False)])()
