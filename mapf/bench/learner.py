@@ -67,8 +67,9 @@ def _right_operand(k: int, n: int, batch: int = 0) -> torch.Tensor:
 
 def gemm_runner(gemms: list[Gemm]) -> Callable[[], None]:
     """The `gemms` back to back, each as one plain torch.mm with its batch folded in (into the
-    rows of a forward pass, into the inner dimension of a weight gradient): the same FLOPs in
-    the largest single products those shapes allow, the peak to compare with."""
+    rows of a forward pass, into the inner dimension of a weight gradient), a narrow one's
+    right operand transposed: the same FLOPs in the largest single products those shapes
+    allow, each in its fast orientation, the peak to compare with."""
     shapes = [(m, b * k, n) if inner else (b * m, k, n) for b, m, k, n, inner in gemms]
     operands = [(torch.rand(m, k), _right_operand(k, n)) for m, k, n in shapes]
 

@@ -197,7 +197,8 @@ PRESETS: dict[str, TrainConfig] = {
     # 0.42); the rate decays over the same env steps. train --local makes 1.5× the env steps
     # per second; two 30-minute seeds held out 0.996 / 0.994 (0.998 / 0.995 before), their
     # zero-shot shapes level within the seeds' spread (docs/learning.md "Fewer, larger
-    # updates").
+    # updates"). 256 rows every 8 steps reach 0.72 of the peak but cost the mandala its bar
+    # on one seed of two (docs/learning.md "256 rows every 8 env steps").
     "small": TrainConfig(
         name="small", k=5, size_min=16, size_max=48, goals_min=4, goals_max=200, max_steps=100,
         density_min=0.02, density_max=0.06, extra_agents_max=0.2, steps_per_side=3.0,
