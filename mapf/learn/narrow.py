@@ -31,6 +31,7 @@ class _StackedNarrowLinear(torch.autograd.Function):
     def forward(ctx: Any, h: torch.Tensor, w: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
         wt = w.transpose(1, 2).contiguous()  # (S, O, I): O·I floats per slot, a tiny copy
         ctx.save_for_backward(h, wt)
+        ctx.bias_shape = b.shape  # the bias may broadcast: its gradient sums back to it
         return torch.baddbmm(b, h, wt.transpose(1, 2))
 
     @staticmethod
@@ -41,7 +42,7 @@ class _StackedNarrowLinear(torch.autograd.Function):
         grad_h = torch.bmm(g, wt) if need_h else None
         # (gᵀ·h)ᵀ rather than hᵀ·g: the same numbers, the product in its fast orientation.
         grad_w = torch.bmm(g.transpose(1, 2), h).transpose(1, 2).contiguous() if need_w else None
-        grad_b = g.sum(1, keepdim=True) if need_b else None
+        grad_b = g.sum_to_size(ctx.bias_shape) if need_b else None
         return grad_h, grad_w, grad_b
 
 

@@ -38,6 +38,15 @@ def test_stacked_linear_matches_baddbmm(n_out: int) -> None:
         torch.testing.assert_close(stacked_linear(h, w, b), want)
 
 
+def test_stacked_linear_bias_may_broadcast() -> None:
+    h = torch.randn(2, 3, 4)
+    w = torch.randn(2, 4, 5, requires_grad=True)
+    b = torch.randn(5, requires_grad=True)  # one bias for every slot
+    stacked_linear(h, w, b).sum().backward()
+    assert b.grad is not None
+    torch.testing.assert_close(b.grad, torch.full((5,), 6.0))
+
+
 def test_stacked_linear_gradcheck_in_double() -> None:
     h = torch.randn(2, 4, 6, dtype=torch.float64, requires_grad=True)
     w = torch.randn(2, 6, 5, dtype=torch.float64, requires_grad=True)
