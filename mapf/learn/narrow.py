@@ -50,8 +50,7 @@ def stacked_linear(h: torch.Tensor, w: torch.Tensor, b: torch.Tensor) -> torch.T
     """(S, B, I) -> (S, B, O): h·w + b per slot, narrow outputs in their fast orientation."""
     if not is_narrow(w):
         return torch.baddbmm(b, h, w)
-    if not torch.is_grad_enabled():  # acting and targets: no graph, so no Function needed
-        return torch.baddbmm(b, h, w.transpose(1, 2).contiguous().transpose(1, 2))
+    # Under no_grad too (acting, targets): the Function then records no graph.
     out: torch.Tensor = _StackedNarrowLinear.apply(h, w, b)
     return out
 
