@@ -128,7 +128,7 @@ def random_replay(cfg: TrainConfig, n: int, rng: np.random.Generator) -> ReplayT
 
 def run(cfg: TrainConfig, updates: int, repeats: int, threads: int) -> dict[str, Any]:
     """`repeats` rounds of `updates` updates as the runner makes them (sample from the replay,
-    build the slot batch, one update), each followed by a round of the same GEMMs alone, same
+    build the slot batch, one update), each call followed by the same GEMMs alone, same
     threads, folded and per slot; `ratio` = the median over rounds of folded GEMM time ÷
     update time (the share of the GEMM peak the update reaches)."""
     torch.set_num_threads(threads)
@@ -158,13 +158,20 @@ def run(cfg: TrainConfig, updates: int, repeats: int, threads: int) -> dict[str,
     full()  # warm-up
     run_gemms()
     run_per_slot()
-    # Rounds alternate (updates, then the same GEMMs alone): the host's speed drifts by 2× over
-    # minutes, so each round's ratio compares two measurements taken seconds apart.
+    # The three interleave call by call, and each round's figure is the median of its calls:
+    # the host's speed drifts by 2× within seconds, so a ratio compares calls made
+    # milliseconds apart (rounds of 50 back-to-back calls each still ranged 0.44-0.78).
     full_times, gemm_times, slot_times = [], [], []
     for _ in range(repeats):
-        full_times.append(median_seconds(full, 1, updates))
-        gemm_times.append(median_seconds(run_gemms, 1, updates))
-        slot_times.append(median_seconds(run_per_slot, 1, updates))
+        calls: dict[Callable[[], Any], list[float]] = {full: [], run_gemms: [], run_per_slot: []}
+        for _ in range(updates):
+            for fn, times in calls.items():
+                t0 = time.perf_counter()
+                fn()
+                times.append(time.perf_counter() - t0)
+        full_times.append(statistics.median(calls[full]))
+        gemm_times.append(statistics.median(calls[run_gemms]))
+        slot_times.append(statistics.median(calls[run_per_slot]))
     ratios = [g / f for g, f in zip(gemm_times, full_times, strict=True)]
     # ratio = per_slot_share × gemm_share: what per-slot weights cost the products, and
     # what everything else (Adam, sampling, elementwise work) costs the update.

@@ -13,7 +13,7 @@ from torch import nn
 from mapf.learn.acting import epsilon_greedy
 from mapf.learn.dqn import SlotBatch, double_dqn_target
 from mapf.learn.ensemble import NetSpec, init_flat, q_forward
-from mapf.learn.inputs import to_input
+from mapf.learn.inputs import input_tensor
 from mapf.learn.presets import TrainConfig
 from mapf.learn.replay import TransitionBatch
 from mapf.learn.schedule import linear_lr
@@ -52,7 +52,7 @@ class CentralTeam:
         """ε-greedy actions for every body, all through the one network (`slots` unused)."""
         if spatial.shape[0] == 0:
             return np.zeros(0, dtype=np.int64)
-        x = torch.from_numpy(to_input(spatial, features)).to(self.device)
+        x = input_tensor(spatial, features).to(self.device)
         return epsilon_greedy(q_forward(self.theta, self.spec, x), eps, rng)
 
     def train(self, batch: TransitionBatch) -> dict[str, float]:

@@ -8,10 +8,10 @@ from typing import Any
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 from mapf.learn.ensemble import Device, SlotEnsemble, q_forward, stacked_forward
-from mapf.learn.inputs import to_input
+from mapf.learn.inputs import input_tensor
+from mapf.learn.mlp_grad import huber_dqn_grads
 from mapf.learn.replay import TransitionBatch
 
 
@@ -47,17 +47,18 @@ class SlotBatch:
             raise ValueError(f"{n} transitions do not split evenly into {n_slots} slots")
         b = n // n_slots
 
-        def t(a: np.ndarray, *shape: int) -> torch.Tensor:
-            return torch.from_numpy(np.ascontiguousarray(a)).reshape(n_slots, b, *shape).to(device)
+        def t(a: np.ndarray | torch.Tensor, *shape: int) -> torch.Tensor:
+            a = a if isinstance(a, torch.Tensor) else torch.from_numpy(np.ascontiguousarray(a))
+            return a.reshape(n_slots, b, *shape).to(device)
 
-        x = to_input(batch.spatial, batch.features)
-        nx = to_input(batch.next_spatial, batch.next_features)
+        x = input_tensor(batch.spatial, batch.features)
+        nx = input_tensor(batch.next_spatial, batch.next_features)
         return SlotBatch(
             obs=t(x, x.shape[1]),
-            actions=t(batch.actions.astype(np.int64)),
-            rewards=t(batch.rewards.astype(np.float32)),
+            actions=t(batch.actions.astype(np.int64, copy=False)),
+            rewards=t(batch.rewards.astype(np.float32, copy=False)),
             next_obs=t(nx, nx.shape[1]),
-            dones=t(batch.dones.astype(np.bool_)),
+            dones=t(batch.dones.astype(np.bool_, copy=False)),
         )
 
 
@@ -130,6 +131,7 @@ class SlotLearner:
             raise ValueError(f"target must be {want}, got {tuple(flat.shape)}")
         self.target_flat = flat.detach().to(self.ensemble.device, self.target_flat.dtype).clone()
 
+    @torch.no_grad()  # gradients are written out (mapf.learn.mlp_grad), not taped
     def update(self, batch: SlotBatch) -> dict[str, float]:
         """One gradient step for every slot, each on its own batch row batch.*[slot].
 
@@ -149,45 +151,28 @@ class SlotLearner:
                 raise ValueError(f"{name} must be ({s}, {b}), got {tuple(a.shape)}")
 
         weights, biases = ens.weights(), ens.biases()
-        params = [*weights, *biases]  # stacked, slot axis first
-        n_w = len(weights)
-        whole = s <= self.chunk_slots  # one chunk: its grads are the full grads, no copy
-        if not whole:
-            for p in params:
-                # Every chunk writes its own slots' rows, so the grads need no zero fill.
-                p.grad = torch.empty_like(p)
+        grad_w, grad_b = self._grad_buffers()
         # Stats stay tensors until the end: float() per chunk would sync a GPU 3× per chunk.
         loss_sum = torch.zeros((), device=dev)
         q_sum = torch.zeros((), device=dev)
         td_sum = torch.zeros((), device=dev)
-        # Chunks bound activation memory (700 slots at once needed 12.6 GB). Each chunk takes
-        # grads w.r.t. its parameter *slices* with autograd.grad and writes them into its rows:
-        # backward() into the full tensors would zero-fill and add a full-size gradient per
-        # chunk, O(S²/chunk) memory traffic.
+        # Chunks bound activation memory (700 slots at once needed 12.6 GB); each writes its
+        # own slots' rows of the gradients.
         for c0 in range(0, s, self.chunk_slots):
             c1 = min(s, c0 + self.chunk_slots)
-            with torch.no_grad():
-                q_next_online = ens.forward_slots(next_obs[c0:c1], c0, c1)
-                q_next_target = self._next_target_q(next_obs[c0:c1], c0, c1)
-                y = double_dqn_target(
-                    rewards[c0:c1], dones[c0:c1], q_next_online, q_next_target, self.gamma
-                )
-            views = params if whole else [p[c0:c1] for p in params]
-            q = stacked_forward(views[:n_w], views[n_w:], obs[c0:c1])
-            q_sa = q.gather(2, actions[c0:c1].unsqueeze(2)).squeeze(2)
-            per_slot = F.huber_loss(q_sa, y, reduction="none", delta=self.huber_delta).mean(1)
-            loss = per_slot.sum()  # slots' losses are independent: the sum keeps their grads apart
-            grads = torch.autograd.grad(loss, views)
-            with torch.no_grad():
-                for p, g in zip(params, grads, strict=True):
-                    if whole:
-                        p.grad = g
-                    else:
-                        assert p.grad is not None
-                        p.grad[c0:c1].copy_(g)
-            loss_sum += loss.detach()
-            q_sum += q_sa.detach().sum()
-            td_sum += (y - q_sa.detach()).abs().sum()
+            q_next_online = ens.forward_slots(next_obs[c0:c1], c0, c1)
+            q_next_target = self._next_target_q(next_obs[c0:c1], c0, c1)
+            y = double_dqn_target(
+                rewards[c0:c1], dones[c0:c1], q_next_online, q_next_target, self.gamma
+            )
+            loss, q_sa = huber_dqn_grads(
+                [w[c0:c1] for w in weights], [bias[c0:c1] for bias in biases], obs[c0:c1],
+                actions[c0:c1], y, self.huber_delta,
+                [g[c0:c1] for g in grad_w], [g[c0:c1] for g in grad_b],
+            )
+            loss_sum += loss
+            q_sum += q_sa.sum()
+            td_sum += (y - q_sa).abs().sum()
 
         grad_norm = self._clip_per_slot()
         self.optimizer.step()
@@ -199,14 +184,22 @@ class SlotLearner:
             "grad_norm": grad_norm,
         }
 
+    def _grad_buffers(self) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
+        """The parameters' .grad tensors, made once and overwritten by every update."""
+        for p in self.ensemble.parameters():
+            if p.grad is None or p.grad.shape != p.shape:
+                p.grad = torch.zeros_like(p)
+        weights, biases = self.ensemble.weights(), self.ensemble.biases()
+        return [w.grad for w in weights], [b.grad for b in biases]  # type: ignore[misc]
+
     @torch.no_grad()
     def _clip_per_slot(self) -> float:
         """Scale each slot's grad to norm ≤ grad_clip (a global norm would couple slots)."""
         grads = [p.grad for p in self.ensemble.parameters() if p.grad is not None]
-        sq = torch.zeros(self.ensemble.n_slots, device=self.ensemble.device)
-        for g in grads:
-            sq += torch.linalg.vector_norm(g.flatten(1), dim=1).square()
-        norms = sq.sqrt()
+        # Each layer's per-slot norms, then the norm across layers: 8 ops for any depth.
+        norms = torch.linalg.vector_norm(
+            torch.stack([torch.linalg.vector_norm(g.flatten(1), dim=1) for g in grads]), dim=0
+        )
         if self.grad_clip is not None:
             # Same rule as clip_grad_norm_: coef = clip / (norm + 1e-6), capped at 1.
             coef = (self.grad_clip / (norms + 1e-6)).clamp(max=1.0)

@@ -11,7 +11,7 @@ import torch
 
 from mapf.learn.acting import round_robin_slots
 from mapf.learn.ensemble import NetSpec, SlotEnsemble, q_forward
-from mapf.learn.inputs import to_input
+from mapf.learn.inputs import input_tensor
 from mapf.world.baselines import Policy
 from mapf.world.grid import GridWorld, Observation
 
@@ -32,7 +32,7 @@ class LearnedPolicy:
 
     @torch.no_grad()
     def act(self, world: GridWorld, obs: Observation) -> np.ndarray:
-        x = torch.from_numpy(to_input(obs.spatial, obs.features)).to(self.flat.device)
+        x = input_tensor(obs.spatial, obs.features).to(self.flat.device)
         greedy = q_forward(self.flat, self.spec, x).argmax(dim=1).cpu().numpy()
         if self.eps > 0:
             explore = self.rng.random(greedy.shape[0]) < self.eps
@@ -91,7 +91,7 @@ class SlotsPolicy:
 
     @torch.no_grad()
     def act(self, world: GridWorld, obs: Observation) -> np.ndarray:
-        x = torch.from_numpy(to_input(obs.spatial, obs.features)).to(self.ensemble.device)
+        x = input_tensor(obs.spatial, obs.features).to(self.ensemble.device)
         slots = round_robin_slots(x.shape[0], self.ensemble.n_slots)
         q = self.ensemble.act_values(slots, x)
         return q.argmax(dim=1).cpu().numpy().astype(np.int64)

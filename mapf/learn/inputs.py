@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    import torch
 
 
 def spatial_bits(shape: Sequence[int]) -> int:
@@ -28,6 +32,27 @@ def to_input(spatial: np.ndarray, features: np.ndarray) -> np.ndarray:
     out = np.empty((n, bits + features.shape[1]), dtype=np.float32)
     out[:, :bits] = flat
     out[:, bits:] = features
+    return out
+
+
+def input_tensor(spatial: np.ndarray, features: np.ndarray) -> torch.Tensor:
+    """`to_input` as a torch tensor, converted by torch: its copies run on every intra-op
+    thread, where numpy's bool-to-float conversion runs on one (80 against 190 µs per 1 024
+    rows of the small preset)."""
+    import torch  # here, not at the top: the env worker's image has no torch
+
+    n = spatial.shape[0]
+    if features.ndim != 2 or features.shape[0] != n:
+        raise ValueError(f"features must be (n={n}, F), got {features.shape}")
+    bits_np = np.ascontiguousarray(spatial).reshape(n, -1)
+    if bits_np.dtype == np.bool_:  # torch converts bool to float ~4× slower than uint8
+        bits_np = bits_np.view(np.uint8)
+    flat = torch.from_numpy(bits_np)
+    feats = torch.from_numpy(np.ascontiguousarray(features))
+    bits = flat.shape[1]
+    out = torch.empty((n, bits + feats.shape[1]), dtype=torch.float32)
+    out[:, :bits].copy_(flat)
+    out[:, bits:].copy_(feats)
     return out
 
 

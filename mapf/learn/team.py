@@ -11,7 +11,7 @@ import torch
 from mapf.learn.acting import epsilon_greedy
 from mapf.learn.dqn import SlotBatch, SlotLearner
 from mapf.learn.ensemble import NetSpec, SlotEnsemble
-from mapf.learn.inputs import to_input
+from mapf.learn.inputs import input_tensor
 from mapf.learn.presets import TrainConfig
 from mapf.learn.replay import TransitionBatch
 from mapf.learn.schedule import linear_lr
@@ -25,7 +25,7 @@ def ensemble_act(
     (on the Q-values of DQN slots, on the logits of MADDPG's actors)."""
     if slots.size == 0:
         return np.zeros(0, dtype=np.int64)
-    x = torch.from_numpy(to_input(spatial, features)).to(ensemble.device)
+    x = input_tensor(spatial, features).to(ensemble.device)
     q = ensemble.act_values(slots, x)  # slot ids stay numpy: act_values groups on the host
     return epsilon_greedy(q, eps, rng)
 
