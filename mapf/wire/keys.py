@@ -134,6 +134,10 @@ class Keys:
         """Liveliness token of one service instance."""
         return self._k("alive", check_id(service, "service"), check_id(id, "id"))
 
+    def member(self, team: str, worker: str) -> str:
+        """Liveliness token of an agent worker's team membership (its averager waits for it)."""
+        return self._k("member", check_id(team, "team"), check_id(worker, "worker"))
+
     def ctl(self, verb: str) -> str:
         if verb not in CTL_VERBS:
             raise InvalidId(f"ctl verb must be one of {', '.join(CTL_VERBS)}, got {verb!r}")
@@ -176,6 +180,10 @@ class Keys:
     def all_alive(self) -> str:
         return self._k("alive", "*", "*")
 
+    def team_members(self, team: str) -> str:
+        """Membership tokens of one team's agent workers."""
+        return self._k("member", check_id(team, "team"), "*")
+
     def all_ctl(self) -> str:
         return self._k("ctl", "*")
 
@@ -213,6 +221,8 @@ def parse_tail(p: list[str]) -> ParsedKey | None:
             return ParsedKey("metrics", service=service, id=id_)
         case ["alive", service, id_]:
             return ParsedKey("alive", service=service, id=id_)
+        case ["member", team, worker]:
+            return ParsedKey("member", team=team, worker=worker)
         case ["ctl", verb] if verb in CTL_VERBS:
             return ParsedKey("ctl", verb=verb)
     return None

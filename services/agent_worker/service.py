@@ -13,6 +13,7 @@ from mapf.learn.team import SlotTeam
 from mapf.learn.world_setup import spatial_shape
 from mapf.service_state import agent_state_path
 from mapf.wire.arrays import crc32
+from mapf.wire.liveliness import declare_alive
 from mapf.wire.messages import (
     ActMsg,
     ObsMsg,
@@ -68,6 +69,9 @@ class AgentWorker:
     def run(self) -> int:
         self.fetch_target()
         self.shell.ready()
+        # Membership of its team, apart from presence: the team's averager waits only for these.
+        member = self.shell.keys.member(self.s.team, self.shell.id)
+        self.shell.on_close(declare_alive(self.shell.session, member))
         while not self.shell.stopping:
             self.shell.wait(0 if self.trainer.can_train else 0.05)
             self.shell.poll_ctl()

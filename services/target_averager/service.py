@@ -14,7 +14,6 @@ from mapf.learn.runner import net_spec
 from mapf.service_state import FORMAT, load_torch, save_torch_atomic, spec_dict, target_state_path
 from mapf.wire.arrays import crc32
 from mapf.wire.codec import encode
-from mapf.wire.keys import AGENT_WORKER
 from mapf.wire.liveliness import LivelinessWatcher
 from mapf.wire.messages import TargetMsg, WeightsMsg, WireSpec
 from services.common import Shell
@@ -41,7 +40,9 @@ class TargetAverager:
         self.key = shell.keys.target(s.team)
         self.rounds: dict[int, Round] = {}
         self.last_missing: set[str] = set()  # live workers the last round closed without
-        self.members = LivelinessWatcher(shell.session, shell.keys.service_alive(AGENT_WORKER))
+        # Its own team's workers only: another team's never send here, and waiting for them
+        # closed every round by its deadline.
+        self.members = LivelinessWatcher(shell.session, shell.keys.team_members(s.team))
         shell.on_close(self.members)
         # Version 0 is the common initial network every worker starts from (DESIGN §4).
         self.target = self._target_msg(0, init_flat(spec, cfg.seed).numpy(), [], 1)

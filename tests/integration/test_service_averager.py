@@ -24,15 +24,22 @@ SPEC = WireSpec.of(net_spec(get_preset("tiny")))
 
 
 class FakeWorker:
-    """A worker's presence and weights, without any network behind them."""
+    """A worker's presence, team membership and weights, without any network behind them."""
 
-    def __init__(self, session: zenoh.Session, keys: Keys, name: str, slots: int) -> None:
+    def __init__(
+        self, session: zenoh.Session, keys: Keys, name: str, slots: int, team: str = "0"
+    ) -> None:
         self.key = keys.weights("0", name)
         self.token = declare_alive(session, keys.alive(AGENT_WORKER, name))
+        self.member = declare_alive(session, keys.member(team, name))
         self.pubs = Publishers(session)
         self.stamper = Stamper(name)
         self.slots = slots
         self.rng = np.random.default_rng(slots)
+
+    def leave(self) -> None:
+        self.token.undeclare()
+        self.member.undeclare()
 
     def send(self, rnd: int, spec: WireSpec = SPEC) -> np.ndarray:
         theta = self.rng.normal(size=spec.n_params).astype(np.float32)
@@ -64,10 +71,12 @@ def test_rounds_membership_deadline_and_late_joiners(
 
     sub = BoundedSubscriber(s, keys.target("0"), maxsize=16)
     w1, w2 = FakeWorker(open_client(), keys, "w1", 3), FakeWorker(open_client(), keys, "w2", 5)
+    other = FakeWorker(open_client(), keys, "x1", 4, team="1")  # another team's: never waited for
     monitor.wait_alive(AGENT_WORKER, "w2")
+    monitor.wait_alive(AGENT_WORKER, "x1")
     monitor.wait_counter(TARGET_AVERAGER, "avg", "live_workers", 2)
     a, b = w1.send(1), w2.send(1)
-    t1 = next_target(sub)
+    t1 = next_target(sub, timeout_s=4.0)  # both members sent: no deadline wait
     assert t1.version == 1 and t1.contributors == ["w1", "w2"] and t1.slot_count == 8
     assert np.allclose(t1.theta, (a.astype(np.float64) + b) / 8, atol=1e-6)
 
@@ -77,7 +86,7 @@ def test_rounds_membership_deadline_and_late_joiners(
     assert t2.version == 2 and t2.contributors == ["w1"] and t2.slot_count == 3
 
     # A worker that leaves is not waited for; stale rounds and wrong specs are counted.
-    w2.token.undeclare()
+    w2.leave()
     monitor.wait_counter(TARGET_AVERAGER, "avg", "live_workers", 1)
     w2.send(1)  # stale
     w2.send(9, WireSpec(obs_dim=4, n_actions=5, hidden=(3,)))  # another network entirely
@@ -90,4 +99,5 @@ def test_rounds_membership_deadline_and_late_joiners(
     monitor.wait_counter(TARGET_AVERAGER, "avg", "stale_weights", 1)
     monitor.wait_counter(TARGET_AVERAGER, "avg", "rejected.wrong_spec", 1)
     assert monitor.counter(TARGET_AVERAGER, "avg", "rounds_by_deadline") == 1
+    other.leave()
     sub.close()

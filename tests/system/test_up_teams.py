@@ -42,6 +42,10 @@ def test_two_teams_train_through_the_services(tmp_path: Path) -> None:
     logs = "".join((out / "logs" / f"{n}.log").read_text()[-1500:] for n in (
         "target_averager-team1", "agent_worker-team1-0"))
     assert all(a["version"] >= 1 for a in averagers), (averagers, logs)
+    # Each averager waits only for its own team's worker: rounds close when its weights come,
+    # not by the deadline (waiting for the other team's worker closed every one by it).
+    for a in averagers:
+        assert a["rounds_by_deadline"] * 2 < a["rounds_closed"], (averagers, logs)
 
     target = torch.load(out / "target.pt")
     flats = target["team_flats"]

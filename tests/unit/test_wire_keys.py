@@ -21,6 +21,7 @@ def test_concrete_keys_follow_the_table() -> None:
     assert K.target("t0") == "mapf/r1/target/t0"
     assert K.metrics("replay", "h-1") == "mapf/r1/metrics/replay/h-1"
     assert K.alive("agent_worker", "h-1") == "mapf/r1/alive/agent_worker/h-1"
+    assert K.member("t0", "h-1") == "mapf/r1/member/t0/h-1"
     assert K.ctl("stop") == "mapf/r1/ctl/stop"
     assert K.ctl("checkpoint") == "mapf/r1/ctl/checkpoint"
 
@@ -57,6 +58,7 @@ def _concrete() -> list[str]:
         K.target("t0"), K.target("t1"),
         K.metrics("replay", "h1"), K.metrics("env_worker", "h2"),
         K.alive("agent_worker", "h1"), K.alive("agent_worker", "h2"), K.alive("replay", "h3"),
+        K.member("t0", "w1"), K.member("t1", "w2"),
         K.ctl("stop"), K.ctl("checkpoint"),
     ]
 
@@ -73,6 +75,7 @@ WILDCARDS: dict[str, set[str]] = {
     K.all_alive(): {
         K.alive("agent_worker", "h1"), K.alive("agent_worker", "h2"), K.alive("replay", "h3")
     },
+    K.team_members("t0"): {K.member("t0", "w1")},  # another team's worker is not a member
     K.all_ctl(): {K.ctl("stop"), K.ctl("checkpoint")},
     K.everything(): set(_concrete()),
 }
@@ -102,6 +105,7 @@ def test_every_key_is_a_canonical_zenoh_key_and_parses_back() -> None:
     assert K.parse(K.obs("e1", "w1")) == ParsedKey("obs", env="e1", worker="w1")
     assert K.parse(K.alive("replay", "h")) == ParsedKey("alive", service="replay", id="h")
     assert K.parse(K.ctl("stop")) == ParsedKey("ctl", verb="stop")
+    assert K.parse(K.member("t1", "w")) == ParsedKey("member", team="t1", worker="w")
     assert K.parse(K.replay_info("t")) == ParsedKey("replay_info", team="t")
 
 
