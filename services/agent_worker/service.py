@@ -22,7 +22,7 @@ from mapf.wire.messages import (
     WeightsMsg,
     WireSpec,
 )
-from mapf.wire.pubsub import query
+from mapf.wire.pubsub import matching, query
 from services.agent_worker import state as saved
 from services.agent_worker.acting import EnvState, act, complete, hold, take_unsent
 from services.agent_worker.settings import AgentSettings
@@ -56,7 +56,8 @@ class AgentWorker:
         self.targets = shell.subscribe("target", k.target(s.team), maxsize=32)
         shell.counters.zero(
             "acts_sent", "obs_repeated", "transitions_pushed", "transitions_discarded", "updates",
-            "updates_skipped", "sample_no_reply", "weights_sent", "targets_applied",
+            "updates_skipped", "sample_no_reply", "weights_sent", "weights_unmatched",
+            "targets_applied",
         )
         shell.add_gauges(lambda: {
             SLOTS: self.team.n_slots, "target_version": self.team.target_version,
@@ -224,6 +225,12 @@ class AgentWorker:
             self.last_round = rnd if self.last_round is None else self.last_round
             return
         self.last_round = rnd
+        pub = self.shell.pubs.get(self.weights_key, WeightsMsg.BLOCK, WeightsMsg.URGENT)
+        if not matching(pub):  # no averager's subscription has reached this session
+            self.shell.counters.inc("weights_unmatched")
+            if self.shell.counters.get("weights_unmatched") == 1:
+                self.shell.log.warning("round %d: no subscriber matches %s; the weights reach "
+                                       "no averager", rnd, self.weights_key)
         theta = self.team.ensemble.sum_flat().detach().cpu().numpy().astype(np.float32)
         self.shell.publish(self.weights_key, WeightsMsg(
             **self.shell.stamp(self.weights_key), team=self.s.team, round=rnd,

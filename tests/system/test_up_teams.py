@@ -41,6 +41,8 @@ def test_two_teams_train_through_the_services(tmp_path: Path) -> None:
     averagers = [counters[f"target_averager/target_averager{s}"] for s in ("", "-team1")]
     logs = "".join((out / "logs" / f"{n}.log").read_text()[-1500:] for n in (
         "target_averager-team1", "agent_worker-team1-0"))
+    logs += json.dumps({w: counters[f"agent_worker/{w}"].get("weights_unmatched")
+                        for w in ("agent_worker-0", "agent_worker-team1-0")})
     assert all(a["version"] >= 1 for a in averagers), (averagers, logs)
     # Each averager waits only for its own team's worker: rounds close when its weights come,
     # not by the deadline (waiting for the other team's worker closed every one by it).
