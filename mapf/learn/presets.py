@@ -197,16 +197,19 @@ PRESETS: dict[str, TrainConfig] = {
     # 0.42); the rate decays over the same env steps. train --local makes 1.5× the env steps
     # per second; two 30-minute seeds held out 0.996 / 0.994 (0.998 / 0.995 before), their
     # zero-shot shapes level within the seeds' spread (docs/learning.md "Fewer, larger
-    # updates"). 256 rows every 8 steps reach 0.72 of the peak but cost the mandala its bar
-    # on one seed of two (docs/learning.md "256 rows every 8 env steps").
+    # updates"). Then 256 rows every 8 steps (0.76 of the peak against 0.62): at the same
+    # learning rate the mandala fell under its bar on one seed of two; with the rate doubled
+    # (1e-3 -> 1e-4, the larger batch's gradient is less noisy) two 30-minute seeds held out
+    # 0.997 / 0.998 and scored every shape level with 128 rows (docs/learning.md "256 rows
+    # every 8 env steps").
     "small": TrainConfig(
         name="small", k=5, size_min=16, size_max=48, goals_min=4, goals_max=200, max_steps=100,
         density_min=0.02, density_max=0.06, extra_agents_max=0.2, steps_per_side=3.0,
         shallow_commit_penalty=2.0, far_scales=(11, 33), enclosure_fraction=0.3,
         inner_goals=True, fill_order_penalty=5.0, staged_goals=True, far_pending=True,
         route_view=True,
-        eval_size=24, slots=8, hidden=(128, 128), lr=5e-4, lr_end=5e-5,
-        lr_decay_updates=27_500, gamma=0.95, batch_size=128, updates_per_step=0.25,
+        eval_size=24, slots=8, hidden=(128, 128), lr=1e-3, lr_end=1e-4,
+        lr_decay_updates=13_750, gamma=0.95, batch_size=256, updates_per_step=0.125,
         replay_capacity=200_000, min_replay=2_000, target_every=500, eps_start=0.5,
         eps_end=0.01, eps_decay_episodes=250, episodes=20_000, checkpoint_every=100,
         eval_episodes=100, target_average_from=0.5,
