@@ -1,9 +1,10 @@
 """The double-DQN loss gradient of stacked ReLU MLPs, written out: one forward, one backward.
 
-Autograd's engine costs ~2 ms per update on two CPU cores at the small preset's sizes (graph
-building, a node per op, fresh gradient tensors), about a sixth of the whole update. The
-network is a fixed stack of linear layers and ReLUs, so its backward is four products and a
-mask per layer; written out, every gradient lands in a preallocated buffer.
+The network is a fixed stack of linear layers and ReLUs, so its backward is a few products
+and a mask per layer. Written out, it needs no tape: no graph to build, no node per op, no
+fresh gradient tensors (every gradient lands in a preallocated buffer). On two CPU cores
+that took ~0.2 ms of fixed cost off an update and ~0.5 ms off a 128-row `small` one, with
+the same products in the same order, so the same numbers bit for bit (docs/performance.md).
 """
 
 from __future__ import annotations
