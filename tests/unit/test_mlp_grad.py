@@ -63,7 +63,7 @@ def test_grads_leave_the_parameters_untouched() -> None:
 @pytest.mark.parametrize("dtype", [np.bool_, np.uint8, np.float32])
 def test_input_tensor_equals_to_input(dtype: type) -> None:
     rng = np.random.default_rng(0)
-    spatial = (rng.random((7, 2, 3, 5, 5)) < 0.3).astype(dtype)
+    spatial: np.ndarray = (rng.random((7, 2, 3, 5, 5)) < 0.3).astype(dtype)
     features = rng.random((7, 4), dtype=np.float32)
     got = input_tensor(spatial, features)
     assert got.dtype == torch.float32
