@@ -59,8 +59,9 @@ def over_zenoh(preset: str, workers: int, slots: int, rounds: int) -> dict[str, 
         sessions = [open_session(conf, timeout_s=10) for _ in range(workers + 1)]
         try:
             ids = [f"bench-w{i}" for i in range(workers)]
-            tokens = [declare_alive(s, keys.alive(AGENT_WORKER, w))
-                      for s, w in zip(sessions, ids, strict=False)]
+            # Presence and team membership, as an agent worker declares them.
+            tokens = [declare_alive(s, key) for s, w in zip(sessions, ids, strict=False)
+                      for key in (keys.alive(AGENT_WORKER, w), keys.member(TEAM, w))]
             target_sub = BoundedSubscriber(sessions[-1], keys.target(TEAM), maxsize=64)
             _wait_for_averager(sessions[-1], keys, proc)
             pubs = [Publishers(s) for s in sessions[:workers]]

@@ -184,8 +184,11 @@ def test_liveliness_tokens_only_under_a_roles_own_service(
     secure: SecureRouter, keys: Keys
 ) -> None:
     watch = LivelinessWatcher(secure.open("monitor"), keys.all_alive())
+    members = LivelinessWatcher(secure.open("averager"), keys.team_members("0"))
     agent, env, recorder = secure.open("agent"), secure.open("env"), secure.open("recorder")
     tokens = [
+        agent.liveliness().declare_token(keys.member("0", "w1")),  # the averager sees it
+        env.liveliness().declare_token(keys.member("0", "fake")),  # denied
         agent.liveliness().declare_token(keys.alive(REPLAY, "fake")),  # denied
         env.liveliness().declare_token(keys.alive(AGENT_WORKER, "fake")),  # denied
         agent.liveliness().declare_token(keys.alive(AGENT_WORKER, "w1")),
@@ -200,9 +203,12 @@ def test_liveliness_tokens_only_under_a_roles_own_service(
     assert watch.wait(lambda m: want <= m, 10), watch.members()
     time.sleep(0.5)
     assert watch.members() == want
+    assert members.wait(lambda m: keys.member("0", "w1") in m, 10), members.members()
+    assert members.members() == {keys.member("0", "w1")}
     for t in tokens:
         t.undeclare()
     watch.close()
+    members.close()
 
 
 def test_queries_reach_only_the_queryables_a_role_may_ask(
