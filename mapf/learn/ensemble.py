@@ -101,16 +101,26 @@ def group_ranks(groups: np.ndarray, n_groups: int) -> tuple[np.ndarray, int]:
     return rank, int(counts.max())
 
 
+def stacked_activations(
+    weights: Sequence[torch.Tensor], biases: Sequence[torch.Tensor], x: torch.Tensor
+) -> list[torch.Tensor]:
+    """Every layer's input and the output, [x, h₁, …, Q], for x (S, B, D) through stacked
+    layers w (S, in, out), b (S, 1, out), ReLU between (the backward of mapf.learn.mlp_grad
+    needs them all)."""
+    acts = [x]
+    last = len(weights) - 1
+    for k, (w, b) in enumerate(zip(weights, biases, strict=True)):
+        h = stacked_linear(acts[-1], w, b)
+        # In place on the product's fresh output; ReLU's backward reads only its result.
+        acts.append(h if k == last else h.relu_())
+    return acts
+
+
 def stacked_forward(
     weights: Sequence[torch.Tensor], biases: Sequence[torch.Tensor], x: torch.Tensor
 ) -> torch.Tensor:
     """(S, B, D) -> (S, B, A) through stacked layers w (S, in, out), b (S, 1, out), ReLU between."""
-    h = x
-    for k, (w, b) in enumerate(zip(weights, biases, strict=True)):
-        h = stacked_linear(h, w, b)
-        if k < len(weights) - 1:
-            h = torch.relu(h)
-    return h
+    return stacked_activations(weights, biases, x)[-1]
 
 
 class SlotEnsemble(nn.Module):

@@ -21,11 +21,17 @@ def packed_nbytes(shape: Sequence[int]) -> int:
     return (spatial_bits(shape) + 7) // 8
 
 
-def to_input(spatial: np.ndarray, features: np.ndarray) -> np.ndarray:
-    """float32 (n, D): each row's spatial bits flattened (C order), then its features."""
-    n = spatial.shape[0]
+def _check_features(spatial: np.ndarray, features: np.ndarray) -> int:
+    """The row count n, once `features` is known to be (n, F)."""
+    n = int(spatial.shape[0])
     if features.ndim != 2 or features.shape[0] != n:
         raise ValueError(f"features must be (n={n}, F), got {features.shape}")
+    return n
+
+
+def to_input(spatial: np.ndarray, features: np.ndarray) -> np.ndarray:
+    """float32 (n, D): each row's spatial bits flattened (C order), then its features."""
+    n = _check_features(spatial, features)
     flat = spatial.reshape(n, -1)
     bits = flat.shape[1]
     # One allocation, two slice copies: no concatenate temporaries.
@@ -41,9 +47,7 @@ def input_tensor(spatial: np.ndarray, features: np.ndarray) -> torch.Tensor:
     rows of the small preset)."""
     import torch  # here, not at the top: the env worker's image has no torch
 
-    n = spatial.shape[0]
-    if features.ndim != 2 or features.shape[0] != n:
-        raise ValueError(f"features must be (n={n}, F), got {features.shape}")
+    n = _check_features(spatial, features)
     bits_np = np.ascontiguousarray(spatial).reshape(n, -1)
     if bits_np.dtype == np.bool_:  # torch converts bool to float ~4× slower than uint8
         bits_np = bits_np.view(np.uint8)

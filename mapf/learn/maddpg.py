@@ -11,7 +11,7 @@ import torch
 import torch.nn.functional as F
 
 from mapf.learn.ensemble import NetSpec, SlotEnsemble
-from mapf.learn.inputs import to_input
+from mapf.learn.inputs import input_tensor
 from mapf.learn.maddpg_data import JointBatch
 from mapf.learn.presets import TrainConfig
 from mapf.learn.schedule import linear_lr
@@ -61,8 +61,8 @@ class MaddpgTeam:
     def _inputs(self, spatial: np.ndarray, features: np.ndarray) -> torch.Tensor:
         """(S, B, 1+M, D) network inputs of a slot-major joint batch."""
         n, g = features.shape[:2]
-        x = to_input(spatial.reshape(n * g, *spatial.shape[2:]), features.reshape(n * g, -1))
-        return torch.from_numpy(x).to(self.device).view(self.n_slots, -1, g, x.shape[1])
+        x = input_tensor(spatial.reshape(n * g, *spatial.shape[2:]), features.reshape(n * g, -1))
+        return x.to(self.device).view(self.n_slots, -1, g, x.shape[1])
 
     def _critic_in(self, x: torch.Tensor, onehot: torch.Tensor) -> torch.Tensor:
         return torch.cat([x, onehot], dim=3).flatten(2)  # (S, B, (1+M)·(D+A))

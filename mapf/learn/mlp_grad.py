@@ -13,20 +13,8 @@ from collections.abc import Sequence
 
 import torch
 
-from mapf.learn.narrow import is_narrow, stacked_linear
-
-
-@torch.no_grad()
-def forward_keep(
-    weights: Sequence[torch.Tensor], biases: Sequence[torch.Tensor], x: torch.Tensor
-) -> list[torch.Tensor]:
-    """Every layer's input and the output: [x, h₁, …, Q] for x (S, B, D), ReLU between."""
-    acts = [x]
-    last = len(weights) - 1
-    for k, (w, b) in enumerate(zip(weights, biases, strict=True)):
-        h = stacked_linear(acts[-1], w, b)
-        acts.append(h if k == last else h.relu_())  # the product's fresh output: ReLU in place
-    return acts
+from mapf.learn.ensemble import stacked_activations
+from mapf.learn.narrow import is_narrow
 
 
 @torch.no_grad()
@@ -45,7 +33,7 @@ def huber_dqn_grads(
     obs (S, B, D), actions and targets (S, B); grad buffers shaped as their parameters. Returns
     the loss (the sum over slots) and Q(s, a) (S, B), both detached.
     """
-    acts = forward_keep(weights, biases, obs)
+    acts = stacked_activations(weights, biases, obs)
     q = acts[-1]
     index = actions.unsqueeze(2)
     q_sa = q.gather(2, index).squeeze(2)
